@@ -1,0 +1,190 @@
+"""Every hyperparameter of (Rainbow) RBF-DQN in one dataclass, validated on construction."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from typing import Any
+
+DUELING_OPERATORS = ("max", "mean", "base_offset")
+TD_LOSSES = ("mse", "huber")
+QUANTILE_REDUCTIONS = ("sum", "mean")
+EXPLORATIONS = ("epsilon", "gaussian")
+
+
+@dataclass
+class Config:
+    """Hyperparameters of one RBF-DQN agent. Defaults are the paper's Pendulum-v1 values (SPEC §4)."""
+
+    task: str = "Pendulum-v1"
+    """Gymnasium environment id (finite Box actions, flat Box observations)."""
+    total_steps: int = 40_000
+    """Environment steps of a full training run."""
+
+    # --- RBF Q-function (eq. 1, 2) ---
+    n_centroids: int = 100
+    """N, the number of centroids a_i(s)."""
+    beta: float = 1.0
+    """RBF temperature: larger is a sharper kernel, greedy error O(e^-beta)."""
+    value_hidden: tuple[int, ...] = (512, 512, 512)
+    """Hidden widths of the centroid value module v_i(s)."""
+    location_hidden: tuple[int, ...] = (512,)
+    """Hidden widths of the centroid location module a_i(s)."""
+    location_dropout: float = 0.4
+    """Dropout before the location module's ReLU (active only in updates, as the reference)."""
+
+    # --- optimisation ---
+    lr: float = 2.5e-4
+    """Adam learning rate of the value side."""
+    lr_location: float = 2.5e-5
+    """Adam learning rate of the location side (the paper lists only the value-side rate)."""
+    gamma: float = 0.99
+    """Discount factor."""
+    tau: float = 0.005
+    """Polyak rate of the target network after every update (the code ran 0.005, the table 0.05)."""
+    batch_size: int = 256
+    """Transitions per update."""
+    buffer_size: int = 500_000
+    """Replay capacity in transitions."""
+    learning_starts: int = 256
+    """Updates begin once the buffer holds this many transitions (at least one batch)."""
+    updates_per_step: int = 1
+    """Gradient updates per environment step."""
+    reward_clip: float = 20.0
+    """Rewards are clipped to +-reward_clip when sampled for an update; the buffer keeps raw ones."""
+    td_loss: str = "mse"
+    """Scalar TD loss: 'mse' or 'huber'."""
+    grad_clip: float | None = None
+    """Clip each module's gradient norm at this value (the reference uses 0.1 distributional); None: off."""
+
+    # --- exploration (SPEC §3) ---
+    exploration: str = "epsilon"
+    """'epsilon': eps = min(1, (step / steps_per_episode) ** (-1 / epsilon_exponent));
+    'gaussian': greedy action plus N(0, gaussian_sigma) noise, clipped to the bounds."""
+    epsilon_exponent: float = 2.75
+    """Exponent of the epsilon schedule."""
+    steps_per_episode: int = 200
+    """Steps of a typical episode: scales the epsilon schedule and the evaluation period."""
+    gaussian_sigma: float = 0.25
+    """Std of Gaussian action noise, in units of half the action range."""
+
+    # --- Rainbow switches ---
+    double: bool = False
+    """Double Q-learning (eq. 5): online net picks a*, target net evaluates it."""
+    dueling: bool = False
+    """Dueling centroid values (eq. 9)."""
+    dueling_operator: str = "max"
+    """'max' (eq. 9), 'mean', or 'base_offset' (the reference's base support plus per-centroid
+    offsets, no max term)."""
+    per: bool = False
+    """Proportional prioritized replay."""
+    per_alpha: float = 0.1
+    """Priority exponent alpha."""
+    per_beta_start: float = 0.4
+    """Importance-weight exponent at the start of training, annealed linearly..."""
+    per_beta_end: float = 1.0
+    """...to this value at total_steps."""
+    per_eps: float = 1e-6
+    """Added to every priority so no transition has zero probability."""
+    distributional: bool = False
+    """Quantile-regression value head: N x n_quantiles values (sec. 3.2)."""
+    n_quantiles: int = 200
+    """Q, the number of quantiles per centroid."""
+    kappa: float = 1.0
+    """Huber threshold of the quantile loss."""
+    quantile_reduction: str = "sum"
+    """'sum' over predicted quantiles (QR-DQN) or 'mean' (the reference: 1/Q of that)."""
+    noisy: bool = False
+    """Factorised Gaussian NoisyLinear layers with layer norm in the value module (epsilon stays)."""
+    noisy_sigma0: float = 0.5
+    """sigma_0 of factorised noisy layers."""
+    n_step: int = 1
+    """Multi-step return length (eq. 8)."""
+
+    # --- evaluation and logging ---
+    eval_every: int = 2_000
+    """Evaluate every this many environment steps (SPEC §3: 10 x steps_per_episode)."""
+    eval_episodes: int = 10
+    """Greedy episodes per evaluation, run as a vector of environments."""
+    checkpoint_every: int = 10_000
+    """Write a checkpoint every this many steps (and at the end)."""
+
+    extra: dict[str, Any] = field(default_factory=dict)
+    """Free-form notes (why a value was chosen); never read by the agent."""
+
+    def __post_init__(self) -> None:
+        self.value_hidden = tuple(int(h) for h in self.value_hidden)
+        self.location_hidden = tuple(int(h) for h in self.location_hidden)
+        self.validate()
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first invalid field and what is accepted."""
+
+        def need(ok: bool, name: str, accepted: str) -> None:
+            if not ok:
+                raise ValueError(f"Config.{name}={getattr(self, name)!r} is invalid: expected {accepted}")
+
+        positive_ints = ["total_steps", "n_centroids", "batch_size", "buffer_size", "updates_per_step",
+                         "steps_per_episode", "n_quantiles", "n_step", "eval_every", "eval_episodes",
+                         "checkpoint_every"]
+        for name in positive_ints:
+            value = getattr(self, name)
+            need(isinstance(value, int) and not isinstance(value, bool) and value > 0, name,
+                 "a positive integer")
+        for name in ["beta", "lr", "lr_location", "reward_clip", "epsilon_exponent", "kappa",
+                     "noisy_sigma0"]:
+            value = getattr(self, name)
+            need(isinstance(value, (int, float)) and value > 0 and value == value, name,
+                 "a positive number")
+        need(0.0 <= self.gamma <= 1.0, "gamma", "a number in [0, 1]")
+        need(0.0 < self.tau <= 1.0, "tau", "a number in (0, 1]")
+        need(0.0 <= self.location_dropout < 1.0, "location_dropout", "a probability in [0, 1)")
+        need(self.gaussian_sigma >= 0, "gaussian_sigma", "a non-negative number")
+        need(0.0 <= self.per_alpha <= 1.0, "per_alpha", "a number in [0, 1]")
+        need(0.0 <= self.per_beta_start <= 1.0, "per_beta_start", "a number in [0, 1]")
+        need(0.0 <= self.per_beta_end <= 1.0, "per_beta_end", "a number in [0, 1]")
+        need(self.per_eps > 0, "per_eps", "a positive number")
+        need(self.grad_clip is None or self.grad_clip > 0, "grad_clip", "None or a positive number")
+        need(all(h > 0 for h in self.value_hidden) and len(self.value_hidden) > 0, "value_hidden",
+             "a non-empty tuple of positive widths")
+        need(all(h > 0 for h in self.location_hidden) and len(self.location_hidden) > 0,
+             "location_hidden", "a non-empty tuple of positive widths")
+        need(self.dueling_operator in DUELING_OPERATORS, "dueling_operator", f"one of {DUELING_OPERATORS}")
+        need(self.td_loss in TD_LOSSES, "td_loss", f"one of {TD_LOSSES}")
+        need(self.quantile_reduction in QUANTILE_REDUCTIONS, "quantile_reduction",
+             f"one of {QUANTILE_REDUCTIONS}")
+        need(self.exploration in EXPLORATIONS, "exploration", f"one of {EXPLORATIONS}")
+        need(self.batch_size <= self.buffer_size, "batch_size",
+             f"at most buffer_size={self.buffer_size}")
+        need(self.learning_starts >= 0, "learning_starts", "a non-negative integer")
+        need(isinstance(self.task, str) and self.task != "", "task", "a Gymnasium environment id")
+
+    # --- serialisation ---
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict of every field."""
+        out = dataclasses.asdict(self)
+        out["value_hidden"] = list(self.value_hidden)
+        out["location_hidden"] = list(self.location_hidden)
+        return out
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=2, sort_keys=True)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "Config":
+        """Rebuild a Config; unknown keys are an error naming them."""
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown Config fields {unknown}; accepted fields: {sorted(known)}")
+        return cls(**data)
+
+    def __str__(self) -> str:
+        rows = [(f.name, getattr(self, f.name)) for f in dataclasses.fields(self) if f.name != "extra"]
+        width = max(len(name) for name, _ in rows)
+        lines = [f"Config ({self.task})", "-" * (width + 24)]
+        lines += [f"{name:<{width}}  {value}" for name, value in rows]
+        for key, why in self.extra.items():
+            lines.append(f"# {key}: {why}")
+        return "\n".join(lines)

@@ -1,0 +1,53 @@
+"""Making and checking Gymnasium environments for RBF-DQN: finite Box actions, flat Box observations."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+TASKS = ("Pendulum-v1", "LunarLanderContinuous-v3", "BipedalWalker-v3", "Hopper-v5",
+         "HalfCheetah-v5", "Ant-v5", "Humanoid-v5")
+"""The paper's seven tasks under today's Gymnasium ids."""
+
+
+def _make(task: str, **kwargs) -> gym.Env:
+    if task == "LunarLanderContinuous-v3":  # the continuous lander is LunarLander-v3 with a flag
+        return gym.make("LunarLander-v3", continuous=True, **kwargs)
+    try:
+        return gym.make(task, **kwargs)
+    except gym.error.Error as error:  # unknown id, missing dependency, bad version
+        raise ValueError(f"cannot make environment {task!r}: {error}. The paper's tasks are {TASKS}; "
+                         "any Gymnasium id with a finite Box action space works.") from None
+
+
+def check_env(env: gym.Env) -> None:
+    """Raise ValueError unless env has a finite Box action space and a flat Box observation space."""
+    name = env.spec.id if env.spec is not None else type(env).__name__
+    act, obs = env.action_space, env.observation_space
+    if not isinstance(act, gym.spaces.Box):
+        raise ValueError(f"{name}: RBF-DQN needs a continuous Box action space, got {act}. "
+                         "Discrete and multi-discrete spaces are not supported.")
+    if len(act.shape) != 1 or not (np.all(np.isfinite(act.low)) and np.all(np.isfinite(act.high))):
+        raise ValueError(f"{name}: the action space must be a 1-D Box with finite bounds, got {act}. "
+                         "Wrap the environment to rescale unbounded actions onto a finite box.")
+    if not np.all(act.high > act.low):
+        raise ValueError(f"{name}: the action space needs high > low on every dimension, got {act}")
+    if not isinstance(obs, gym.spaces.Box) or len(obs.shape) != 1:
+        raise ValueError(f"{name}: the observation space must be a flat 1-D Box, got {obs}. Use "
+                         "gymnasium.wrappers.FlattenObservation for dict or image observations.")
+
+
+def make_env(task: str | gym.Env, render_mode: str | None = None, **kwargs) -> gym.Env:
+    """A checked environment from an id (or an existing env, checked and returned as is)."""
+    if isinstance(task, gym.Env):
+        env = task
+    else:
+        if not isinstance(task, str):
+            raise ValueError(f"env must be a Gymnasium id or a gymnasium.Env, got {type(task).__name__}")
+        env = _make(task, render_mode=render_mode, **kwargs)
+    try:
+        check_env(env)
+    except ValueError:
+        env.close()
+        raise
+    return env

@@ -1,0 +1,206 @@
+"""The two modules of RBF-DQN (SPEC §1, §2): centroid locations a_i(s) and centroid values v_i(s),
+with the dueling and noisy options, combined into one RBF Q-network."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from .config import Config
+from .rbf import greedy_action, rbf_q
+
+
+class NoisyLinear(nn.Module):
+    """Factorised Gaussian noisy linear layer (Fortunato et al. 2018). Eval mode uses the mean only.
+
+    x [..., in_features] -> [..., out_features].
+    """
+
+    def __init__(self, in_features: int, out_features: int, sigma0: float = 0.5):
+        super().__init__()
+        self.in_features, self.out_features = in_features, out_features
+        bound = 1.0 / math.sqrt(in_features)
+        self.weight_mu = nn.Parameter(torch.empty(out_features, in_features).uniform_(-bound, bound))
+        self.bias_mu = nn.Parameter(torch.empty(out_features).uniform_(-bound, bound))
+        self.weight_sigma = nn.Parameter(torch.full((out_features, in_features), sigma0 * bound))
+        self.bias_sigma = nn.Parameter(torch.full((out_features,), sigma0 * bound))
+        self.register_buffer("epsilon_in", torch.zeros(in_features))
+        self.register_buffer("epsilon_out", torch.zeros(out_features))
+        self.reset_noise()
+
+    @staticmethod
+    def _scaled(noise: Tensor) -> Tensor:
+        return noise.sign() * noise.abs().sqrt()
+
+    @torch.no_grad()
+    def reset_noise(self) -> None:
+        """Draw fresh factorised noise, on the device the layer lives on."""
+        self.epsilon_in.copy_(self._scaled(torch.randn(self.in_features, device=self.epsilon_in.device)))
+        self.epsilon_out.copy_(self._scaled(torch.randn(self.out_features, device=self.epsilon_out.device)))
+
+    def weight_and_bias(self) -> tuple[Tensor, Tensor]:
+        """The effective weight [out, in] and bias [out]: noisy in train mode, the mean in eval."""
+        if not self.training:
+            return self.weight_mu, self.bias_mu
+        weight = torch.addcmul(self.weight_mu, self.weight_sigma,
+                               torch.outer(self.epsilon_out, self.epsilon_in))
+        bias = torch.addcmul(self.bias_mu, self.bias_sigma, self.epsilon_out)
+        return weight, bias
+
+    def forward(self, x: Tensor) -> Tensor:
+        return F.linear(x, *self.weight_and_bias())
+
+
+def _weight_and_bias(layer: nn.Module) -> tuple[Tensor, Tensor]:
+    if isinstance(layer, NoisyLinear):
+        return layer.weight_and_bias()
+    return layer.weight, layer.bias
+
+
+def _linear(in_features: int, out_features: int, noisy: bool, sigma0: float) -> nn.Module:
+    return NoisyLinear(in_features, out_features, sigma0) if noisy else nn.Linear(in_features, out_features)
+
+
+def mlp_trunk(in_dim: int, hidden: tuple[int, ...], noisy: bool = False, sigma0: float = 0.5) -> nn.Sequential:
+    """Hidden layers with ReLU; noisy layers get layer normalisation before the ReLU (appendix A.2)."""
+    layers: list[nn.Module] = []
+    for width in hidden:
+        layers.append(_linear(in_dim, width, noisy, sigma0))
+        if noisy:
+            layers.append(nn.LayerNorm(width))
+        layers.append(nn.ReLU())
+        in_dim = width
+    return nn.Sequential(*layers)
+
+
+class CentroidLocations(nn.Module):
+    """a_i(s): state -> N centroids inside the action box, tanh mapped affinely onto [low, high].
+
+    obs [B, obs_dim] -> centroids [B, N, A].
+    """
+
+    def __init__(self, obs_dim: int, low: np.ndarray, high: np.ndarray, n_centroids: int,
+                 hidden: tuple[int, ...] = (512,), dropout: float = 0.4):
+        super().__init__()
+        low_t = torch.as_tensor(np.asarray(low, dtype=np.float32)).flatten()
+        high_t = torch.as_tensor(np.asarray(high, dtype=np.float32)).flatten()
+        if low_t.shape != high_t.shape or not (torch.isfinite(low_t).all() and torch.isfinite(high_t).all()):
+            raise ValueError(f"action bounds must be finite and of one shape, got low={low}, high={high}")
+        if not (high_t > low_t).all():
+            raise ValueError(f"action bounds need high > low on every dimension, got low={low}, high={high}")
+        self.n_centroids, self.action_dim = n_centroids, low_t.numel()
+        self.register_buffer("low", low_t)
+        self.register_buffer("half_range", (high_t - low_t) / 2)
+        layers: list[nn.Module] = []
+        in_dim = obs_dim
+        for width in hidden:
+            linear = nn.Linear(in_dim, width)
+            nn.init.xavier_uniform_(linear.weight)
+            nn.init.zeros_(linear.bias)
+            layers += [linear, nn.Dropout(dropout), nn.ReLU()]
+            in_dim = width
+        out = nn.Linear(in_dim, n_centroids * self.action_dim)
+        # Small weights and a wide bias spread the initial centroids over the whole action box.
+        nn.init.uniform_(out.weight, -0.1, 0.1)
+        nn.init.uniform_(out.bias, -1.0, 1.0)
+        layers.append(out)
+        self.net = nn.Sequential(*layers)
+
+    def forward(self, obs: Tensor) -> Tensor:
+        t = torch.tanh(self.net(obs)).view(obs.shape[0], self.n_centroids, self.action_dim)
+        return torch.addcmul(self.low, t + 1.0, self.half_range)  # low + (t + 1) / 2 * (high - low)
+
+
+class CentroidValues(nn.Module):
+    """v_i(s): state -> N values, or N x Q quantiles; optionally dueling (eq. 9).
+
+    obs [B, obs_dim] -> values [B, N] (n_quantiles=None) or [B, N, Q].
+    """
+
+    def __init__(self, obs_dim: int, n_centroids: int, hidden: tuple[int, ...] = (512, 512, 512),
+                 n_quantiles: int | None = None, dueling: bool = False, dueling_operator: str = "max",
+                 noisy: bool = False, sigma0: float = 0.5):
+        super().__init__()
+        self.n_centroids, self.n_quantiles = n_centroids, n_quantiles
+        self.dueling, self.dueling_operator = dueling, dueling_operator
+        q = n_quantiles or 1
+        self.trunk = mlp_trunk(obs_dim, hidden, noisy, sigma0)
+        self.head = _linear(hidden[-1], n_centroids * q, noisy, sigma0)
+        if dueling:  # self.trunk/self.head are the advantage stream; the base stream is separate.
+            self.base_trunk = mlp_trunk(obs_dim, hidden, noisy, sigma0)
+            self.base_head = _linear(hidden[-1], q, noisy, sigma0)
+
+    def _shape(self, flat: Tensor) -> Tensor:
+        if self.n_quantiles is None:
+            return flat
+        return flat.view(flat.shape[0], self.n_centroids, self.n_quantiles)
+
+    def _combine(self, advantage: Tensor, base: Tensor) -> Tensor:
+        # advantage [B, N(, Q)], base [B, 1(, Q)] -> v [B, N(, Q)]
+        if self.dueling_operator == "max":
+            return base + advantage - advantage.max(dim=1, keepdim=True).values
+        if self.dueling_operator == "mean":
+            return base + advantage - advantage.mean(dim=1, keepdim=True)
+        return base + advantage  # "base_offset": the reference's base support plus offsets
+
+    def forward(self, obs: Tensor) -> Tensor:
+        out = self._shape(self.head(self.trunk(obs)))
+        if not self.dueling:
+            return out
+        base = self.base_head(self.base_trunk(obs)).unsqueeze(1)
+        return self._combine(out, base)
+
+    def mean_values(self, obs: Tensor) -> Tensor:
+        """Mean over quantiles [B, N], folded into the last layer (N outputs instead of N x Q)."""
+        if self.n_quantiles is None:
+            return self.forward(obs)
+        if self.dueling and self.dueling_operator == "max":
+            return self.forward(obs).mean(-1)  # the max is taken per quantile: not linear
+        weight, bias = _weight_and_bias(self.head)
+        n, q = self.n_centroids, self.n_quantiles
+        out = F.linear(self.trunk(obs), weight.view(n, q, -1).mean(1), bias.view(n, q).mean(1))
+        if not self.dueling:
+            return out
+        base_weight, base_bias = _weight_and_bias(self.base_head)
+        base = F.linear(self.base_trunk(obs), base_weight.mean(0, keepdim=True), base_bias.mean(0, keepdim=True))
+        return self._combine(out, base)
+
+    def reset_noise(self) -> None:
+        for module in self.modules():
+            if isinstance(module, NoisyLinear):
+                module.reset_noise()
+
+
+class RBFQNetwork(nn.Module):
+    """The deep RBF value function: centroid locations and values combined by the kernel (eq. 1)."""
+
+    def __init__(self, obs_dim: int, action_low: np.ndarray, action_high: np.ndarray, config: Config):
+        super().__init__()
+        self.beta = float(config.beta)
+        self.distributional = bool(config.distributional)
+        self.locations = CentroidLocations(obs_dim, action_low, action_high, config.n_centroids,
+                                           config.location_hidden, config.location_dropout)
+        self.values = CentroidValues(obs_dim, config.n_centroids, config.value_hidden,
+                                     config.n_quantiles if config.distributional else None,
+                                     config.dueling, config.dueling_operator, config.noisy,
+                                     config.noisy_sigma0)
+
+    def q(self, obs: Tensor, actions: Tensor) -> Tensor:
+        """Q at actions: obs [B, obs_dim], actions [B, M, A] -> [B, M], or quantiles [B, M, Q]."""
+        return rbf_q(self.locations(obs), self.values(obs), actions, self.beta)
+
+    def greedy(self, obs: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """Best centroid per state: obs [B, obs_dim] -> (action [B, A], Q [B], index [B])."""
+        return greedy_action(self.locations(obs), self.values.mean_values(obs), self.beta)
+
+    def reset_noise(self) -> None:
+        self.values.reset_noise()
+
+    def parameter_groups(self, lr: float, lr_location: float) -> list[dict]:
+        """Adam groups: value side at lr, location side at lr_location (SPEC §1)."""
+        return [{"params": list(self.values.parameters()), "lr": lr},
+                {"params": list(self.locations.parameters()), "lr": lr_location}]

@@ -1,0 +1,90 @@
+"""The RBF Q-function of RBF-DQN (paper eq. 1 and 2).
+
+    Q(s, a) = sum_i w_i(s, a) v_i(s),    w(s, a) = softmax_i(-beta * ||a - a_i(s)||_2)
+
+Distances are Euclidean (not squared) and computed as sqrt(||a - a_i||^2 + DISTANCE_EPS) so that
+the gradient stays finite when an action sits exactly on a centroid.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+DISTANCE_EPS = 1e-7
+
+
+def _check(name: str, tensor: Tensor, ndim: int, expected: str) -> None:
+    if not isinstance(tensor, Tensor):
+        raise TypeError(f"{name} must be a torch.Tensor of shape {expected}, got {type(tensor).__name__}")
+    if tensor.ndim != ndim:
+        raise ValueError(f"{name} must have shape {expected}, got {tuple(tensor.shape)}")
+
+
+def rbf_distances(centroids: Tensor, actions: Tensor) -> Tensor:
+    """Euclidean distances between actions and centroids.
+
+    centroids [B, N, A], actions [B, M, A] -> distances [B, M, N].
+    """
+    _check("centroids", centroids, 3, "[batch, n_centroids, action_dim]")
+    _check("actions", actions, 3, "[batch, n_actions, action_dim]")
+    if centroids.shape[0] != actions.shape[0] or centroids.shape[2] != actions.shape[2]:
+        raise ValueError(
+            "centroids [B, N, A] and actions [B, M, A] must agree on B and A, got "
+            f"centroids {tuple(centroids.shape)} and actions {tuple(actions.shape)}"
+        )
+    # ||a||^2 + ||c||^2 - 2 a.c as one batched matrix product: no [B, M, N, A] intermediate.
+    squared = torch.baddbmm(
+        (actions * actions).sum(-1, keepdim=True) + (centroids * centroids).sum(-1).unsqueeze(1),
+        actions,
+        centroids.transpose(1, 2),
+        alpha=-2.0,
+    )
+    return torch.sqrt(squared.clamp_min(0.0) + DISTANCE_EPS)
+
+
+def rbf_weights(centroids: Tensor, actions: Tensor, beta: float) -> Tensor:
+    """Kernel weights softmax_i(-beta ||a - a_i||) (eq. 1).
+
+    centroids [B, N, A], actions [B, M, A] -> weights [B, M, N], each row summing to 1.
+    """
+    return torch.softmax(-beta * rbf_distances(centroids, actions), dim=-1)
+
+
+def rbf_q(centroids: Tensor, values: Tensor, actions: Tensor, beta: float) -> Tensor:
+    """Q (or its quantiles) at given actions (eq. 1; the quantile form of sec. 3.2).
+
+    centroids [B, N, A], values [B, N] -> Q [B, M];
+    centroids [B, N, A], values [B, N, Q] (quantiles) -> quantiles [B, M, Q].
+    """
+    _check("centroids", centroids, 3, "[batch, n_centroids, action_dim]")
+    if values.ndim not in (2, 3) or values.shape[:2] != centroids.shape[:2]:
+        raise ValueError(
+            "values must have shape [B, N] or [B, N, Q] matching centroids [B, N, A] = "
+            f"{tuple(centroids.shape)}, got {tuple(values.shape)}"
+        )
+    weights = rbf_weights(centroids, actions, beta)
+    if values.ndim == 2:
+        return torch.bmm(weights, values.unsqueeze(-1)).squeeze(-1)
+    return torch.bmm(weights, values)
+
+
+def q_at_centroids(centroids: Tensor, values: Tensor, beta: float) -> Tensor:
+    """Q at every centroid location of each state: the [B, N, N] kernel applied to the values.
+
+    centroids [B, N, A], values [B, N] -> Q [B, N] (entry m is Q(s, a_m(s))).
+    """
+    if values.ndim != 2:
+        raise ValueError(f"values must have shape [B, N] (scalar values), got {tuple(values.shape)}")
+    return rbf_q(centroids, values, centroids, beta)
+
+
+def greedy_action(centroids: Tensor, values: Tensor, beta: float) -> tuple[Tensor, Tensor, Tensor]:
+    """The best centroid of each state (eq. 2: within O(e^-beta) of the true max over actions).
+
+    centroids [B, N, A], values [B, N] -> (action [B, A], Q at that action [B], index [B]).
+    """
+    q = q_at_centroids(centroids, values, beta)
+    best_q, index = q.max(dim=-1)
+    action = centroids.gather(1, index.view(-1, 1, 1).expand(-1, 1, centroids.shape[-1])).squeeze(1)
+    return action, best_q, index
