@@ -140,7 +140,7 @@ class CentroidValues(nn.Module):
         return flat.view(flat.shape[0], self.n_centroids, self.n_quantiles)
 
     def _combine(self, advantage: Tensor, base: Tensor) -> Tensor:
-        # advantage [B, N(, Q)], base [B, 1(, Q)] -> v [B, N(, Q)]
+        # advantage [B, N] or [B, N, Q], base [B, 1] or [B, 1, Q] -> v like advantage
         if self.dueling_operator == "max":
             return base + advantage - advantage.max(dim=1, keepdim=True).values
         if self.dueling_operator == "mean":
@@ -151,8 +151,8 @@ class CentroidValues(nn.Module):
         out = self._shape(self.head(self.trunk(obs)))
         if not self.dueling:
             return out
-        base = self.base_head(self.base_trunk(obs)).unsqueeze(1)
-        return self._combine(out, base)
+        base = self.base_head(self.base_trunk(obs))  # [B, 1] or [B, Q]
+        return self._combine(out, base if self.n_quantiles is None else base.unsqueeze(1))
 
     def mean_values(self, obs: Tensor) -> Tensor:
         """Mean over quantiles [B, N], folded into the last layer (N outputs instead of N x Q)."""
