@@ -5,6 +5,9 @@ import os
 # Headless MuJoCo rendering must be chosen before mujoco is first imported; EGL works with Mesa's
 # software driver. A user's own choice (osmesa, glfw) wins.
 os.environ.setdefault("MUJOCO_GL", "egl")
+if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+    # Box2D and classic-control render through pygame/SDL; with no display, use SDL's dummy driver.
+    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 
 QUICK = os.environ.get("RBF_TUTORIAL_QUICK", "0").strip().lower() in ("1", "true", "yes")
 """True when RBF_TUTORIAL_QUICK=1: notebooks and examples switch to the `quick` scale."""
@@ -23,3 +26,11 @@ def _point_mediapy_at_ffmpeg() -> None:
 
 
 _point_mediapy_at_ffmpeg()
+
+from .agent import CheckpointError, RBFDQN, TrainingDiverged  # noqa: E402
+from .config import Config  # noqa: E402
+from .envs import TASKS, make_env  # noqa: E402
+from .presets import SCALES, VARIANTS, preset  # noqa: E402
+
+__all__ = ["QUICK", "RBFDQN", "Config", "preset", "make_env", "TASKS", "SCALES", "VARIANTS",
+           "CheckpointError", "TrainingDiverged"]

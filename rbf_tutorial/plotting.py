@@ -1,0 +1,63 @@
+"""Plots: learning curves of one or many runs (mean and a 95% confidence band over seeds)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from .trainer import load_evaluations
+
+
+def mean_and_ci(curves: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """curves: [K_i, 2] arrays of (step, return) -> (steps, mean, 95% half-width) on common steps."""
+    length = min(len(c) for c in curves)
+    steps = curves[0][:length, 0]
+    values = np.stack([c[:length, 1] for c in curves])
+    mean = values.mean(0)
+    if len(curves) < 2:
+        return steps, mean, np.zeros_like(mean)
+    half = 1.96 * values.std(0, ddof=1) / np.sqrt(len(curves))
+    return steps, mean, half
+
+
+def plot_learning_curves(runs: dict[str, list[str | os.PathLike]], title: str = "", ax=None,
+                         threshold: float | None = None):
+    """runs: label -> run directories (one per seed). Returns the matplotlib Axes."""
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6, 4))
+    for label, dirs in runs.items():
+        curves = [load_evaluations(d) for d in dirs]
+        curves = [c for c in curves if len(c)]
+        if not curves:
+            continue
+        steps, mean, half = mean_and_ci(curves)
+        seeds = f"{len(curves)} seed{'s' if len(curves) > 1 else ''}"
+        ax.plot(steps, mean, label=f"{label} ({seeds})")
+        ax.fill_between(steps, mean - half, mean + half, alpha=0.25)
+    if threshold is not None:
+        ax.axhline(threshold, color="grey", ls="--", lw=1, label=f"{threshold:g}")
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("mean greedy evaluation return")
+    ax.set_title(title)
+    ax.legend()
+    ax.grid(alpha=0.3)
+    return ax
+
+
+def save_learning_curve(run_dir: str | os.PathLike, path: str | os.PathLike, title: str = "") -> Path:
+    """One run's evaluations.csv as a PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    ax = plot_learning_curves({"greedy evaluation": [run_dir]}, title=title)
+    path = Path(path)
+    ax.figure.tight_layout()
+    ax.figure.savefig(path, dpi=120)
+    plt.close(ax.figure)
+    return path

@@ -1,0 +1,100 @@
+"""Presets: the paper's seven tasks at three scales, and the named Rainbow variants (SPEC §4, §6)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+from .config import Config
+
+SCALES = ("paper", "cpu", "quick")
+
+# SPEC §4 (paper appendix A.5): steps, N, beta, lr, lr_location, reward clip, steps per episode.
+PAPER_TASKS: dict[str, dict] = {
+    "Pendulum-v1": dict(total_steps=40_000, n_centroids=100, beta=1.0, lr=2.5e-4, lr_location=2.5e-5,
+                        reward_clip=20.0, steps_per_episode=200),
+    "LunarLanderContinuous-v3": dict(total_steps=200_000, n_centroids=100, beta=2.0, lr=2.5e-5,
+                                     lr_location=1e-6, reward_clip=20.0, steps_per_episode=200),
+    "BipedalWalker-v3": dict(total_steps=1_600_000, n_centroids=100, beta=2.0, lr=1e-5, lr_location=5e-6,
+                             reward_clip=20.0, steps_per_episode=1600),
+    "Hopper-v5": dict(total_steps=1_000_000, n_centroids=100, beta=0.15, lr=5e-5, lr_location=1e-5,
+                      reward_clip=50.0, steps_per_episode=1000),
+    "HalfCheetah-v5": dict(total_steps=2_000_000, n_centroids=500, beta=0.25, lr=1e-4,
+                           lr_location=7.5e-5, reward_clip=20.0, steps_per_episode=1000),
+    "Ant-v5": dict(total_steps=2_000_000, n_centroids=100, beta=0.10, lr=1e-5, lr_location=5e-6,
+                   reward_clip=20.0, steps_per_episode=1000, buffer_size=250_000),
+    "Humanoid-v5": dict(total_steps=2_000_000, n_centroids=500, beta=0.10, lr=1e-5, lr_location=5e-6,
+                        reward_clip=20.0, steps_per_episode=1000),
+}
+
+# cpu scale: a 2-core laptop. Sizes are cut where the update's FLOPs are (SPEC §6); the rates,
+# temperatures and clips stay the paper's. See data/presets/README.md for the measurements.
+CPU_STEPS = {"Pendulum-v1": 15_000, "LunarLanderContinuous-v3": 100_000, "BipedalWalker-v3": 300_000,
+             "Hopper-v5": 300_000, "HalfCheetah-v5": 300_000, "Ant-v5": 300_000, "Humanoid-v5": 300_000}
+CPU_SIZES = dict(value_hidden=(256, 256), location_hidden=(256,), n_quantiles=32)
+CPU_CENTROIDS = {100: 50, 500: 100}
+CPU_NOTES = {
+    "sizes": "value 2x256, location 1x256, Q=32, N halved (100->50) or /5 (500->100): about 1/10 "
+             "of the paper's FLOPs per update (SPEC §6)",
+    "total_steps": "Pendulum reaches -200 well inside 15k steps; MuJoCo 300k is a few hours here",
+}
+
+# quick scale: seconds per run, for CI and for running every notebook cell top to bottom.
+QUICK = dict(value_hidden=(32,), location_hidden=(32,), n_centroids=8, n_quantiles=8, batch_size=32,
+             buffer_size=5_000, learning_starts=32, eval_episodes=2, checkpoint_every=200)
+QUICK_STEPS = 400
+
+# Each token switches on one Rainbow component; variant names join tokens with "_".
+TOKENS = {"dist": "distributional", "distributional": "distributional", "double": "double",
+          "per": "per", "dueling": "dueling", "noisy": "noisy", "nstep": "n_step"}
+NSTEP = 3
+VARIANTS = ("vanilla", "double", "per", "dueling", "distributional", "noisy", "nstep", "rainbow",
+            "dist_double", "dist_per", "double_per", "double_dueling_per", "dist_double_dueling",
+            "dist_double_dueling_per", "dist_dueling", "dueling_per")
+
+
+def variant_switches(variant: str) -> dict:
+    """Component switches of a variant name: 'vanilla', 'rainbow' or tokens joined by '_'."""
+    if not isinstance(variant, str) or not variant:
+        raise ValueError(f"variant must be a name such as {VARIANTS}, got {variant!r}")
+    switches = dict(double=False, dueling=False, per=False, distributional=False, noisy=False, n_step=1)
+    if variant == "vanilla":
+        return switches
+    names = ["dist", "double", "per"] if variant == "rainbow" else variant.split("_")
+    for name in names:
+        if name not in TOKENS:
+            raise ValueError(f"unknown variant {variant!r}: {name!r} is not a component. Known variants: "
+                             f"{', '.join(VARIANTS)}; or join components {sorted(set(TOKENS))} with '_'")
+        field = TOKENS[name]
+        switches[field] = NSTEP if field == "n_step" else True
+    return switches
+
+
+def preset(task: str = "Pendulum-v1", variant: str = "rainbow", scale: str = "cpu") -> Config:
+    """The Config of `variant` on `task` at `scale` ('paper', 'cpu' or 'quick')."""
+    if task not in PAPER_TASKS:
+        raise ValueError(f"no preset for task {task!r}; presets exist for {', '.join(PAPER_TASKS)}. "
+                         "For another environment: dataclasses.replace(preset(...), task='YourEnv-v0')")
+    if scale not in SCALES:
+        raise ValueError(f"unknown scale {scale!r}; expected one of {SCALES}")
+    values = dict(PAPER_TASKS[task])
+    values.update(variant_switches(variant))
+    spe = values["steps_per_episode"]
+    values["eval_every"] = 10 * spe  # SPEC §3
+    values["checkpoint_every"] = 50 * spe
+    extra = {"variant": variant, "scale": scale}
+    if scale == "cpu":
+        values.update(CPU_SIZES)
+        values["n_centroids"] = CPU_CENTROIDS[values["n_centroids"]]
+        values["total_steps"] = CPU_STEPS[task]
+        values["buffer_size"] = min(values.get("buffer_size", 500_000), CPU_STEPS[task])
+        extra.update(CPU_NOTES)
+    elif scale == "quick":
+        values.update(QUICK)
+        values["total_steps"] = QUICK_STEPS
+        values["eval_every"] = QUICK_STEPS // 2
+    return Config(task=task, **values, extra=extra)
+
+
+def replace(config: Config, **changes) -> Config:
+    """dataclasses.replace, re-validated (a convenience for notebooks)."""
+    return dataclasses.replace(config, **changes)
