@@ -66,8 +66,14 @@ class RBFDQN:
         self.config, self.seed = config, seed
         self.device = resolve_device(device)
         self.env = make_env(config.task if env is None else env)
-        self.env_id = self.env.spec.id if self.env.spec is not None else config.task
-        self.env_kwargs = dict(self.env.spec.kwargs) if self.env.spec is not None else {}
+        if self.env.spec is None:  # an unregistered env: evaluation runs on copies of it
+            self._env_template = copy.deepcopy(self.env)
+        if isinstance(env, str) or env is None:  # keep the id as given: make_env knows its aliases
+            self.env_id, self.env_kwargs = config.task if env is None else env, {}
+        else:
+            self.env_id = self.env.spec.id if self.env.spec is not None else config.task
+            self.env_kwargs = {k: v for k, v in (self.env.spec.kwargs if self.env.spec else {}).items()
+                               if isinstance(v, (bool, int, float, str))}
         self.obs_dim = int(self.env.observation_space.shape[0])
         self.action_low = self.env.action_space.low.astype(np.float32)
         self.action_high = self.env.action_space.high.astype(np.float32)
@@ -187,7 +193,10 @@ class RBFDQN:
         with torch.no_grad():  # Polyak averaging, fused over all parameters, in place
             torch._foreach_lerp_(self._target_params, self._online_params, config.tau)
         if config.per:
-            self.buffer.update_priorities(batch.indices, priorities.detach().cpu().numpy())
+            priorities = priorities.detach().cpu().numpy()
+            if not np.all(np.isfinite(priorities)):
+                raise TrainingDiverged(f"non-finite loss in update {self.num_updates + 1}")
+            self.buffer.update_priorities(batch.indices, priorities)
         if config.noisy:
             self.online.reset_noise()
             self.target.reset_noise()
@@ -210,7 +219,11 @@ class RBFDQN:
 
     # ------------------------------------------------------------------ evaluation
     def make_eval_env(self, n: int) -> gym.vector.VectorEnv:
-        env_fns = [lambda: make_env(self.env_id, **self.env_kwargs) for _ in range(n)]
+        """n fresh copies of the training environment (from its id, or copies of an unregistered one)."""
+        if self.env.spec is None:
+            env_fns = [lambda: copy.deepcopy(self._env_template) for _ in range(n)]
+        else:
+            env_fns = [lambda: make_env(self.env_id, **self.env_kwargs) for _ in range(n)]
         return gym.vector.SyncVectorEnv(env_fns)
 
     def evaluate(self, n_episodes: int = 10, seed: int | None = None) -> np.ndarray:
@@ -239,6 +252,7 @@ class RBFDQN:
             "format": CHECKPOINT_FORMAT,
             "config": self.config.to_dict(),
             "env_id": self.env_id,
+            "env_kwargs": self.env_kwargs,
             "obs_dim": self.obs_dim,
             "action_low": self.action_low.tolist(),
             "action_high": self.action_high.tolist(),
@@ -315,7 +329,10 @@ class RBFDQN:
             config = Config.from_dict(dict(state["config"]))
         except (TypeError, ValueError) as error:
             raise CheckpointError(f"{path} holds an incompatible config: {error}") from None
-        agent = cls(config, env if env is not None else state["env_id"], seed=state["seed"], device=device)
+        if env is None:
+            env = make_env(state["env_id"], **state.get("env_kwargs", {})) if state.get("env_kwargs") \
+                else state["env_id"]
+        agent = cls(config, env, seed=state["seed"], device=device)
         agent.load_state_dict(state, path.with_suffix(".buffer.npz"))
         return agent
 

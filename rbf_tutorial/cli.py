@@ -52,7 +52,7 @@ def render_checkpoint(agent, out: Path, seed: int = 0, max_steps: int = 1000) ->
     """Greedy rollout of agent on its task, written with mediapy: (path, return, frames)."""
     from .render import env_fps, make_render_env, rollout_frames, write_video
 
-    env = make_render_env(agent.env_id)
+    env = make_render_env(agent.env_id, **agent.env_kwargs)
     try:
         frames, total = rollout_frames(env, lambda o: agent.predict(o), max_steps=max_steps, seed=seed)
         write_video(out, frames, fps=env_fps(env))

@@ -35,12 +35,13 @@ def fast_mujoco_rendering(env: gym.Env) -> None:
     viewer.scn.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
 
 
-def make_render_env(task: str, width: int = 320, height: int = 240, fast: bool = True) -> gym.Env:
+def make_render_env(task: str, width: int = 320, height: int = 240, fast: bool = True,
+                    **env_kwargs) -> gym.Env:
     """An `rgb_array` environment for rollouts (MuJoCo tasks at width x height, shadows off)."""
-    size = {}
+    size = dict(env_kwargs)
     spec = gym.spec("LunarLander-v3" if task == "LunarLanderContinuous-v3" else task)
     if "mujoco" in str(spec.entry_point):
-        size = dict(width=width, height=height)
+        size.update(width=width, height=height)
     try:
         env = make_env(task, render_mode="rgb_array", **size)
         if fast:

@@ -114,13 +114,13 @@ def train(agent, total_steps: int, callback: Callable | None = None, run_dir=Non
                 run.flush()
             where = f"; the last good checkpoint is {run.last}" if run is not None and run.last.exists() else ""
             raise TrainingDiverged(f"the loss became {float(loss_sum)} by step {agent.num_timesteps}: "
-                                   f"training stopped{where}. Try a smaller lr or reward_clip.")
+                                   f"training stopped{where}. Try a smaller lr or reward_clip.") from None
 
     def checkpoint() -> None:
         agent.save(run.last, include_buffer=True)
         run.flush()
 
-    obs = new_episode()
+    obs = None  # a new episode starts lazily, so that a checkpoint at an episode end resumes exactly
     episode_return, episode_length = 0.0, 0
     loss_sum, loss_count = torch.zeros((), device=agent.device), 0
     checkpoint_due, stop = False, False
@@ -132,6 +132,8 @@ def train(agent, total_steps: int, callback: Callable | None = None, run_dir=Non
                mininterval=0.5 if sys.stderr.isatty() else 30.0)  # logs stay short off a terminal
     try:
         while agent.num_timesteps < total_steps and not stop:
+            if obs is None:
+                obs = new_episode()
             action = agent._explore(obs)
             next_obs, reward, terminated, truncated, _ = env.step(action)
             agent.store(obs, action, float(reward), next_obs, bool(terminated), bool(truncated))
@@ -142,7 +144,10 @@ def train(agent, total_steps: int, callback: Callable | None = None, run_dir=Non
             obs = next_obs
             if len(agent.buffer) >= learning_starts:
                 for _ in range(config.updates_per_step):
-                    loss_sum += agent.update()
+                    try:
+                        loss_sum += agent.update()
+                    except TrainingDiverged:  # raised early by prioritized replay's priorities
+                        check_finite(torch.tensor(float("nan")))
                     loss_count += 1
             bar.update(1)
 
@@ -189,7 +194,7 @@ def train(agent, total_steps: int, callback: Callable | None = None, run_dir=Non
                         checkpoint()
                         checkpoint_due = False
                 episode_return, episode_length = 0.0, 0
-                obs = new_episode()
+                obs = None
     finally:
         bar.close()
         if writer is not None:
@@ -198,7 +203,10 @@ def train(agent, total_steps: int, callback: Callable | None = None, run_dir=Non
     check_finite(loss_sum)
     if run is not None:
         agent.save(run.final)
-        checkpoint()
+        if obs is None or agent.num_timesteps >= total_steps:  # mid-episode, keep the last boundary
+            checkpoint()
+        else:
+            run.flush()
 
 
 def steps_to_threshold(evaluations: list[dict], threshold: float) -> tuple[float, float]:
