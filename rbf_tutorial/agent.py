@@ -85,7 +85,8 @@ class RBFDQN:
         self.online = RBFQNetwork(self.obs_dim, self.action_low, self.action_high, config).to(self.device)
         self.target = copy.deepcopy(self.online)
         self.target.requires_grad_(False)
-        self.optimizer = torch.optim.Adam(self.online.parameter_groups(config.lr, config.lr_location))
+        self.optimizer = torch.optim.Adam(self.online.parameter_groups(config.lr, config.lr_location),
+                                          fused=True)  # one fused kernel over all parameters
         buffer_cls = PrioritizedReplay if config.per else ReplayBuffer
         kwargs = dict(alpha=config.per_alpha, eps=config.per_eps) if config.per else {}
         self.buffer = buffer_cls(config.buffer_size, self.obs_dim, self.action_dim, self.rng, **kwargs)

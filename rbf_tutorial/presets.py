@@ -28,14 +28,14 @@ PAPER_TASKS: dict[str, dict] = {
 
 # cpu scale: a 2-core laptop. Sizes are cut where the update's FLOPs are (SPEC §6); the rates,
 # temperatures and clips stay the paper's. See data/presets/README.md for the measurements.
-CPU_STEPS = {"Pendulum-v1": 15_000, "LunarLanderContinuous-v3": 100_000, "BipedalWalker-v3": 300_000,
+CPU_STEPS = {"Pendulum-v1": 10_000, "LunarLanderContinuous-v3": 100_000, "BipedalWalker-v3": 300_000,
              "Hopper-v5": 300_000, "HalfCheetah-v5": 300_000, "Ant-v5": 300_000, "Humanoid-v5": 300_000}
 CPU_SIZES = dict(value_hidden=(256, 256), location_hidden=(256,), n_quantiles=32)
 CPU_CENTROIDS = {100: 50, 500: 100}
 CPU_NOTES = {
     "sizes": "value 2x256, location 1x256, Q=32, N halved (100->50) or /5 (500->100): about 1/10 "
              "of the paper's FLOPs per update (SPEC §6)",
-    "total_steps": "Pendulum reaches -200 well inside 15k steps; MuJoCo 300k is a few hours here",
+    "total_steps": "Pendulum: -200 reached by 6k to 8k steps in the first measured runs, so 10k; MuJoCo: 300k, a few hours here",
 }
 
 # quick scale: seconds per run, for CI and for running every notebook cell top to bottom.

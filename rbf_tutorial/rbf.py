@@ -21,11 +21,7 @@ def _check(name: str, tensor: Tensor, ndim: int, expected: str) -> None:
         raise ValueError(f"{name} must have shape {expected}, got {tuple(tensor.shape)}")
 
 
-def rbf_distances(centroids: Tensor, actions: Tensor) -> Tensor:
-    """Euclidean distances between actions and centroids.
-
-    centroids [B, N, A], actions [B, M, A] -> distances [B, M, N].
-    """
+def _check_pair(centroids: Tensor, actions: Tensor) -> None:
     _check("centroids", centroids, 3, "[batch, n_centroids, action_dim]")
     _check("actions", actions, 3, "[batch, n_actions, action_dim]")
     if centroids.shape[0] != actions.shape[0] or centroids.shape[2] != actions.shape[2]:
@@ -33,13 +29,26 @@ def rbf_distances(centroids: Tensor, actions: Tensor) -> Tensor:
             "centroids [B, N, A] and actions [B, M, A] must agree on B and A, got "
             f"centroids {tuple(centroids.shape)} and actions {tuple(actions.shape)}"
         )
+
+
+def _needs_grad(*tensors: Tensor) -> bool:
+    return torch.is_grad_enabled() and any(t.requires_grad for t in tensors)
+
+
+def rbf_distances(centroids: Tensor, actions: Tensor) -> Tensor:
+    """Euclidean distances between actions and centroids.
+
+    centroids [B, N, A], actions [B, M, A] -> distances [B, M, N].
+    """
+    _check_pair(centroids, actions)
     # ||a||^2 + ||c||^2 - 2 a.c as one batched matrix product: no [B, M, N, A] intermediate.
-    squared = torch.baddbmm(
-        (actions * actions).sum(-1, keepdim=True) + (centroids * centroids).sum(-1).unsqueeze(1),
-        actions,
-        centroids.transpose(1, 2),
-        alpha=-2.0,
-    )
+    centroid_sq = (centroids * centroids).sum(-1).unsqueeze(1)  # [B, 1, N]
+    action_sq = (actions * actions).sum(-1, keepdim=True)  # [B, M, 1]
+    if not _needs_grad(centroids, actions):
+        # Without autograd (targets, acting: the [B, N, N] kernels), work in place: no temporaries.
+        squared = torch.baddbmm(centroid_sq, actions, centroids.transpose(1, 2), alpha=-2.0)
+        return squared.add_(action_sq).clamp_min_(0.0).add_(DISTANCE_EPS).sqrt_()
+    squared = torch.baddbmm(centroid_sq + action_sq, actions, centroids.transpose(1, 2), alpha=-2.0)
     return torch.sqrt(squared.clamp_min(0.0) + DISTANCE_EPS)
 
 
@@ -48,7 +57,9 @@ def rbf_weights(centroids: Tensor, actions: Tensor, beta: float) -> Tensor:
 
     centroids [B, N, A], actions [B, M, A] -> weights [B, M, N], each row summing to 1.
     """
-    return torch.softmax(-beta * rbf_distances(centroids, actions), dim=-1)
+    distances = rbf_distances(centroids, actions)
+    logits = distances * -beta if distances.requires_grad else distances.mul_(-beta)
+    return torch.softmax(logits, dim=-1)
 
 
 def rbf_q(centroids: Tensor, values: Tensor, actions: Tensor, beta: float) -> Tensor:
@@ -63,10 +74,15 @@ def rbf_q(centroids: Tensor, values: Tensor, actions: Tensor, beta: float) -> Te
             "values must have shape [B, N] or [B, N, Q] matching centroids [B, N, A] = "
             f"{tuple(centroids.shape)}, got {tuple(values.shape)}"
         )
-    weights = rbf_weights(centroids, actions, beta)
-    if values.ndim == 2:
-        return torch.bmm(weights, values.unsqueeze(-1)).squeeze(-1)
-    return torch.bmm(weights, values)
+    mixed = values.unsqueeze(-1) if values.ndim == 2 else values
+    if _needs_grad(centroids, values, actions):
+        out = torch.bmm(rbf_weights(centroids, actions, beta), mixed)
+    else:
+        # The softmax unnormalised, in place, then one division: fewer passes over [B, M, N].
+        logits = rbf_distances(centroids, actions).mul_(-beta)
+        kernel = logits.sub_(logits.amax(-1, keepdim=True)).exp_()
+        out = torch.bmm(kernel, mixed).div_(kernel.sum(-1, keepdim=True))
+    return out.squeeze(-1) if values.ndim == 2 else out
 
 
 def q_at_centroids(centroids: Tensor, values: Tensor, beta: float) -> Tensor:

@@ -4,7 +4,7 @@ import torch
 import torch.nn.functional as F
 
 from rbf_tutorial.config import Config
-from rbf_tutorial.networks import CentroidLocations, CentroidValues, NoisyLinear, RBFQNetwork
+from rbf_tutorial.networks import CentroidLocations, CentroidValues, FastDropout, NoisyLinear, RBFQNetwork
 
 LOW, HIGH = np.array([-3.0, 0.0, 10.0]), np.array([-1.0, 5.0, 10.5])
 
@@ -43,7 +43,17 @@ def test_location_initialisation():
     bound = np.sqrt(6 / (5 + 64))  # Xavier-uniform
     assert hidden.weight.abs().max() <= bound and hidden.weight.abs().max() > 0.8 * bound
     assert out.weight.abs().max() <= 0.1 and out.bias.abs().max() <= 1.0 and out.bias.abs().max() > 0.9
-    assert isinstance(module.net[1], torch.nn.Dropout) and module.net[1].p == 0.4
+    assert isinstance(module.net[1], FastDropout) and module.net[1].p == 0.4
+
+
+def test_fast_dropout_keeps_the_expectation_and_drops_p():
+    layer = FastDropout(0.4).train()
+    x = torch.ones(200, 500)
+    y = layer(x)
+    assert abs(float((y == 0).float().mean()) - 0.4) < 0.01
+    np.testing.assert_allclose(y[y != 0].numpy(), 1 / 0.6, rtol=1e-6)
+    assert abs(float(y.mean()) - 1.0) < 0.02
+    torch.testing.assert_close(layer.eval()(x), x)
 
 
 @pytest.mark.parametrize("bad", [(np.array([-1.0]), np.array([np.inf])), (np.array([1.0]), np.array([1.0]))])

@@ -117,3 +117,15 @@ def test_greedy_gap_to_dense_grid_shrinks_with_beta():
 def test_shape_mismatch_raises_value_error_naming_shapes(call):
     with pytest.raises(ValueError, match=r"\[B|\[batch"):
         call()
+
+
+def test_in_place_no_grad_path_equals_autograd_path():
+    c, v, a = torch.randn(3, 9, 2), torch.randn(3, 9, 4), torch.randn(3, 9, 2)
+    with torch.no_grad():
+        fast = rbf_q(c, v, a, 1.3)
+        fast_w = rbf_weights(c, a, 1.3)
+    slow = rbf_q(c.requires_grad_(), v, a, 1.3)
+    slow_w = rbf_weights(c, a, 1.3)
+    assert slow.requires_grad and not fast.requires_grad
+    torch.testing.assert_close(fast, slow.detach(), rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(fast_w, slow_w.detach(), rtol=1e-5, atol=1e-6)

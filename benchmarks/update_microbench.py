@@ -1,0 +1,110 @@
+"""Benchmark (a): milliseconds per update of every variant at every scale, against its FLOP floor.
+
+    python benchmarks/update_microbench.py [--tasks Pendulum-v1 Hopper-v5 HalfCheetah-v5]
+        [--scales quick cpu paper] [--variants ...] [--repeats 10] [--device auto]
+
+Prints a table and writes data/benchmarks/update_microbench.csv (or --out). The FLOP floor is the
+update's FLOPs (counted from the shapes, rbf_tutorial.flops) divided by the float32 matmul rate
+measured in the same run; ratio = measured / floor (1.0 would be a perfect matmul machine).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import platform
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from rbf_tutorial import RBFDQN, preset
+from rbf_tutorial.flops import matmul_rate, update_flops
+
+VARIANTS = ["vanilla", "double", "per", "dueling", "distributional", "noisy", "nstep", "rainbow"]
+
+
+def fill(agent: RBFDQN, n: int) -> None:
+    env, rng = agent.env, np.random.default_rng(0)
+    obs, _ = env.reset(seed=0)
+    for _ in range(n):
+        action = rng.uniform(agent.action_low, agent.action_high).astype(np.float32)
+        next_obs, reward, terminated, truncated, _ = env.step(action)
+        agent.store(obs, action, float(reward), next_obs, terminated, truncated)
+        obs = env.reset()[0] if terminated or truncated else next_obs
+
+
+def time_updates(agent: RBFDQN, repeats: int, warmup: int = 3) -> float:
+    sync = torch.cuda.synchronize if agent.device.type == "cuda" else (lambda: None)
+    for _ in range(warmup):
+        agent.update()
+    sync()
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        agent.update()
+        sync()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--tasks", nargs="+", default=["Pendulum-v1", "Hopper-v5", "HalfCheetah-v5"])
+    parser.add_argument("--scales", nargs="+", default=["quick", "cpu", "paper"])
+    parser.add_argument("--variants", nargs="+", default=VARIANTS)
+    parser.add_argument("--repeats", type=int, default=10)
+    parser.add_argument("--device", default="auto")
+    parser.add_argument("--out", default="data/benchmarks/update_microbench.csv")
+    args = parser.parse_args()
+
+    device = RBFDQN(preset("Pendulum-v1", "vanilla", "quick"), device=args.device).device
+    if device.type == "cuda":
+        name = torch.cuda.get_device_name(device)
+        a, b = torch.randn(4096, 4096, device=device), torch.randn(4096, 4096, device=device)
+        a @ b
+        torch.cuda.synchronize()
+        t = time.perf_counter()
+        for _ in range(20):
+            a @ b
+        torch.cuda.synchronize()
+        rate = 20 * 2 * 4096 ** 3 / (time.perf_counter() - t)
+    else:
+        name = platform.processor() or platform.machine()
+        rate = matmul_rate()
+    print(f"device: {name} ({device}), torch threads {torch.get_num_threads()}, "
+          f"float32 matmul rate {rate / 1e9:.1f} GFLOP/s")
+    rows = []
+    header = f"{'task':<16}{'scale':<7}{'variant':<16}{'ms/update':>10}{'GFLOP':>9}{'floor ms':>10}{'ratio':>7}"
+    print(header)
+    for task in args.tasks:
+        for scale in args.scales:
+            for variant in args.variants:
+                config = preset(task, variant, scale)
+                agent = RBFDQN(config, seed=0, device=args.device)
+                fill(agent, 2 * config.batch_size + config.n_step)
+                seconds = time_updates(agent, args.repeats)
+                flops = update_flops(config, agent.obs_dim, agent.action_dim)["total"]
+                floor = flops / rate
+                row = {"task": task, "scale": scale, "variant": variant, "device": name,
+                       "threads": torch.get_num_threads(), "ms_per_update": round(1e3 * seconds, 3),
+                       "gflop_per_update": round(flops / 1e9, 4), "matmul_gflops": round(rate / 1e9, 1),
+                       "floor_ms": round(1e3 * floor, 3), "ratio_to_floor": round(seconds / floor, 2)}
+                rows.append(row)
+                print(f"{task:<16}{scale:<7}{variant:<16}{row['ms_per_update']:>10.2f}"
+                      f"{row['gflop_per_update']:>9.3f}{row['floor_ms']:>10.2f}{row['ratio_to_floor']:>7.2f}",
+                      flush=True)
+                agent.env.close()
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with open(out, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()
