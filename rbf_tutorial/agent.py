@@ -95,6 +95,7 @@ class RBFDQN:
         self.num_updates = 0
         self.num_episodes = 0
         self.elapsed_seconds = 0.0  # training wall-clock, carried across resumes
+        self.eval_seconds = 0.0  # the part of it spent in evaluations
         self._online_params = list(self.online.parameters())
         self._target_params = list(self.target.parameters())
         self._low_t = torch.as_tensor(self.action_low, device=self.device)
@@ -121,7 +122,7 @@ class RBFDQN:
         """
         obs = np.asarray(obs, dtype=np.float32)
         single = obs.ndim == 1
-        if obs.shape[-1] != self.obs_dim or obs.ndim not in (1, 2):
+        if obs.ndim not in (1, 2) or obs.shape[-1] != self.obs_dim:
             raise ValueError(f"obs must have shape [{self.obs_dim}] or [B, {self.obs_dim}], got {obs.shape}")
         batch = obs[None] if single else obs
         if deterministic:
@@ -262,7 +263,7 @@ class RBFDQN:
             "target": self.target.state_dict(),
             "optimizer": self.optimizer.state_dict(),
             "counters": {"timesteps": self.num_timesteps, "updates": self.num_updates,
-                         "episodes": self.num_episodes, "elapsed_seconds": self.elapsed_seconds},
+                         "episodes": self.num_episodes, "elapsed_seconds": self.elapsed_seconds, "eval_seconds": self.eval_seconds},
             "rng": {"numpy": _jsonable(self.rng.bit_generator.state), "torch": torch.get_rng_state()},
         }
 
@@ -314,6 +315,7 @@ class RBFDQN:
         self.num_timesteps, self.num_updates = counters["timesteps"], counters["updates"]
         self.num_episodes = counters["episodes"]
         self.elapsed_seconds = float(counters["elapsed_seconds"])
+        self.eval_seconds = float(counters["eval_seconds"])
         self.rng.bit_generator.state = state["rng"]["numpy"]
         torch.set_rng_state(state["rng"]["torch"])
         if buffer_path is not None and buffer_path.is_file():

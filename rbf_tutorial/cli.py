@@ -45,6 +45,12 @@ def _parser() -> argparse.ArgumentParser:
     render.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
     render.add_argument("--max-steps", type=int, default=1000, help="at most this many steps")
     render.add_argument("--device", default="auto")
+    summarize = sub.add_parser("summarize", help="table of the run directories under a folder",
+                               description="For each run directory: final evaluation, and the first "
+                               "evaluation step (and training seconds) at which the mean return reached "
+                               "--threshold. Writes summary.csv beside the runs.")
+    summarize.add_argument("folder", help="a folder of run directories (e.g. data/pendulum_cpu)")
+    summarize.add_argument("--threshold", type=float, default=-200.0, help="return threshold (default -200)")
     return parser
 
 
@@ -111,11 +117,48 @@ def cmd_render(args) -> int:
     return 0
 
 
+def cmd_summarize(args) -> int:
+    import csv
+
+    from .trainer import read_csv, steps_to_threshold
+
+    folder = Path(args.folder)
+    runs = sorted(p.parent for p in folder.glob("*/evaluations.csv"))
+    if not runs:
+        raise ValueError(f"no run directories (with evaluations.csv) under {folder}")
+    rows = []
+    for run in runs:
+        config = json.loads((run / "config.json").read_text())
+        final_path = run / "final_evaluation.json"
+        final = json.loads(final_path.read_text()) if final_path.is_file() else {}
+        evaluations = read_csv(run / "evaluations.csv")
+        step, seconds = steps_to_threshold(evaluations, args.threshold)
+        rows.append({"run": run.name, "task": config["task"], "variant": config["extra"].get("variant", ""),
+                     "scale": config["extra"].get("scale", ""), "seed": final.get("seed", ""),
+                     "steps": int(evaluations[-1]["step"]), "train_seconds": final.get("train_seconds", ""),
+                     f"step_to_{args.threshold:g}": step, f"seconds_to_{args.threshold:g}": seconds,
+                     "final_episodes": final.get("final_episodes", ""),
+                     "final_mean_return": round(final["final_mean_return"], 1) if final else "",
+                     "final_std_return": round(final["final_std_return"], 1) if final else ""})
+    out = folder / "summary.csv"
+    with open(out, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    keys = list(rows[0])
+    print(" | ".join(keys))
+    for row in rows:
+        print(" | ".join(str(row[k]) for k in keys))
+    print(f"wrote {out}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     from .agent import TrainingDiverged
 
     args = _parser().parse_args(argv)
-    commands = {"train": cmd_train, "evaluate": cmd_evaluate, "render": cmd_render}
+    commands = {"train": cmd_train, "evaluate": cmd_evaluate, "render": cmd_render,
+                "summarize": cmd_summarize}
     try:
         return commands[args.command](args)
     except (ValueError, TrainingDiverged, RuntimeError, OSError) as error:

@@ -71,6 +71,11 @@ class FastDropout(nn.Module):
         return x * keep * (1.0 / (1.0 - self.p))
 
 
+def _check_obs(obs: Tensor, obs_dim: int) -> None:
+    if obs.ndim != 2 or obs.shape[1] != obs_dim:
+        raise ValueError(f"obs must have shape [B, obs_dim={obs_dim}], got {tuple(obs.shape)}")
+
+
 def _weight_and_bias(layer: nn.Module) -> tuple[Tensor, Tensor]:
     if isinstance(layer, NoisyLinear):
         return layer.weight_and_bias()
@@ -108,7 +113,7 @@ class CentroidLocations(nn.Module):
             raise ValueError(f"action bounds must be finite and of one shape, got low={low}, high={high}")
         if not (high_t > low_t).all():
             raise ValueError(f"action bounds need high > low on every dimension, got low={low}, high={high}")
-        self.n_centroids, self.action_dim = n_centroids, low_t.numel()
+        self.obs_dim, self.n_centroids, self.action_dim = obs_dim, n_centroids, low_t.numel()
         self.register_buffer("low", low_t)
         self.register_buffer("half_range", (high_t - low_t) / 2)
         layers: list[nn.Module] = []
@@ -127,6 +132,7 @@ class CentroidLocations(nn.Module):
         self.net = nn.Sequential(*layers)
 
     def forward(self, obs: Tensor) -> Tensor:
+        _check_obs(obs, self.obs_dim)
         t = torch.tanh(self.net(obs)).view(obs.shape[0], self.n_centroids, self.action_dim)
         return torch.addcmul(self.low, t + 1.0, self.half_range)  # low + (t + 1) / 2 * (high - low)
 
@@ -141,7 +147,7 @@ class CentroidValues(nn.Module):
                  n_quantiles: int | None = None, dueling: bool = False, dueling_operator: str = "max",
                  noisy: bool = False, sigma0: float = 0.5):
         super().__init__()
-        self.n_centroids, self.n_quantiles = n_centroids, n_quantiles
+        self.obs_dim, self.n_centroids, self.n_quantiles = obs_dim, n_centroids, n_quantiles
         self.dueling, self.dueling_operator = dueling, dueling_operator
         q = n_quantiles or 1
         self.trunk = mlp_trunk(obs_dim, hidden, noisy, sigma0)
@@ -164,6 +170,7 @@ class CentroidValues(nn.Module):
         return base + advantage  # "base_offset": the reference's base support plus offsets
 
     def forward(self, obs: Tensor) -> Tensor:
+        _check_obs(obs, self.obs_dim)
         out = self._shape(self.head(self.trunk(obs)))
         if not self.dueling:
             return out
@@ -174,6 +181,7 @@ class CentroidValues(nn.Module):
         """Mean over quantiles [B, N], folded into the last layer (N outputs instead of N x Q)."""
         if self.n_quantiles is None:
             return self.forward(obs)
+        _check_obs(obs, self.obs_dim)
         if self.dueling and self.dueling_operator == "max":
             return self.forward(obs).mean(-1)  # the max is taken per quantile: not linear
         weight, bias = _weight_and_bias(self.head)

@@ -27,7 +27,7 @@ PAPER_TASKS: dict[str, dict] = {
 }
 
 # cpu scale: a 2-core laptop. Sizes are cut where the update's FLOPs are (SPEC §6); the rates,
-# temperatures and clips stay the paper's. See data/presets/README.md for the measurements.
+# temperatures and clips stay the paper's. The measurements behind them: data/pendulum_cpu/README.md.
 CPU_STEPS = {"Pendulum-v1": 10_000, "LunarLanderContinuous-v3": 100_000, "BipedalWalker-v3": 300_000,
              "Hopper-v5": 300_000, "HalfCheetah-v5": 300_000, "Ant-v5": 300_000, "Humanoid-v5": 300_000}
 CPU_SIZES = dict(value_hidden=(256, 256), location_hidden=(256,), n_quantiles=32)

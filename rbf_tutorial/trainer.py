@@ -20,7 +20,7 @@ from typing import Callable
 import numpy as np
 import torch
 
-EVAL_FIELDS = ["step", "wall_seconds", "mean_return", "std_return", "min_return", "max_return", "episodes"]
+EVAL_FIELDS = ["step", "wall_seconds", "train_seconds", "mean_return", "std_return", "min_return", "max_return", "episodes"]
 EPISODE_FIELDS = ["step", "episode", "return", "length", "epsilon", "loss", "steps_per_second",
                   "wall_seconds"]
 
@@ -155,9 +155,12 @@ def train(agent, total_steps: int, callback: Callable | None = None, run_dir=Non
                 checkpoint_due = True
             if step % config.eval_every == 0 or step == total_steps:
                 check_finite(loss_sum)
+                eval_start = time.perf_counter()
                 returns = agent.evaluate(config.eval_episodes)
+                agent.eval_seconds += time.perf_counter() - eval_start
                 agent.elapsed_seconds = time.perf_counter() - started
                 row = {"step": step, "wall_seconds": round(agent.elapsed_seconds, 3),
+                       "train_seconds": round(agent.elapsed_seconds - agent.eval_seconds, 3),
                        "mean_return": float(returns.mean()), "std_return": float(returns.std()),
                        "min_return": float(returns.min()), "max_return": float(returns.max()),
                        "episodes": len(returns)}

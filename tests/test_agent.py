@@ -38,6 +38,9 @@ def test_learn_predict_save_load_round_trip(tmp_path, variant):
     low, high = np.array([-3.0, 0.0]), np.array([-1.0, 5.0])
     assert actions.shape == (50, 2) and (actions >= low).all() and (actions <= high).all()
     assert agent.predict(obs[0]).shape == (2,)
+    for bad in (np.zeros(3), np.zeros((4, 5)), np.float32(1.0)):
+        with pytest.raises(ValueError, match=r"obs must have shape \[2\]"):
+            agent.predict(bad)
     explored = agent.predict(obs, deterministic=False)
     assert (explored >= low).all() and (explored <= high).all()
     path = agent.save(tmp_path / "agent.pt")

@@ -157,3 +157,12 @@ def test_parameter_groups_split_value_and_location():
     ids = [{id(p) for p in g["params"]} for g in groups]
     assert ids[0].isdisjoint(ids[1])
     assert ids[0] | ids[1] == {id(p) for p in net.parameters()}
+
+
+def test_wrong_observation_shape_raises_value_error_naming_the_shape():
+    net = RBFQNetwork(3, np.array([-1.0]), np.array([1.0]), Config(value_hidden=(8,), location_hidden=(8,),
+                                                                  distributional=True, n_quantiles=4))
+    for bad in (torch.randn(4, 5), torch.randn(3)):
+        for call in (net.locations, net.values, net.values.mean_values, net.greedy):
+            with pytest.raises(ValueError, match=r"\[B, obs_dim=3\]"):
+                call(bad)
