@@ -315,7 +315,7 @@ class RBFDQN:
         self.num_timesteps, self.num_updates = counters["timesteps"], counters["updates"]
         self.num_episodes = counters["episodes"]
         self.elapsed_seconds = float(counters["elapsed_seconds"])
-        self.eval_seconds = float(counters["eval_seconds"])
+        self.eval_seconds = float(counters.get("eval_seconds", 0.0))  # older checkpoints lack it
         self.rng.bit_generator.state = state["rng"]["numpy"]
         torch.set_rng_state(state["rng"]["torch"])
         if buffer_path is not None and buffer_path.is_file():

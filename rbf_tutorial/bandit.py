@@ -5,11 +5,13 @@ components with probability 1/3 each: sin(x^2 + y^2), 2, and cbrt(x / 10) + 1.5 
 root). A distributional RBF-DQN head should learn all three modes; a scalar head only their mean.
 
     python -m rbf_tutorial.bandit --scale cpu --out data/bandit_cpu
+    python -m rbf_tutorial.bandit --scale cpu --kappa 1 --out data/bandit_cpu_kappa1
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import time
 from dataclasses import dataclass
@@ -59,6 +61,9 @@ class BanditSettings:
     updates: int = 50_000
     batch_size: int = 256
     n_samples: int = 100_000
+    kappa: float = 0.1
+    """Huber threshold of the quantile loss. The agent's 1.0 (SPEC §2) is as wide as the gaps between
+    these modes and smooths them together (measured: data/bandit_cpu_kappa1); 0.1 resolves them."""
 
 
 BANDIT_SCALES = {
@@ -97,7 +102,7 @@ def train(settings: BanditSettings, distributional: bool = True, seed: int = 0,
         index = torch.as_tensor(rng.integers(0, settings.n_samples, settings.batch_size))
         pred = net.q(state, actions_t[index].unsqueeze(1)).squeeze(1)  # [B, Q] or [B]
         if distributional:
-            loss = quantile_huber_loss(pred, rewards[index].unsqueeze(1)).mean()
+            loss = quantile_huber_loss(pred, rewards[index].unsqueeze(1), kappa=settings.kappa).mean()
         else:
             loss = td_loss(pred, rewards[index]).mean()
         optimizer.zero_grad(set_to_none=True)
@@ -128,7 +133,7 @@ def learned_mean(net: RBFQNetwork, grid: int = 41) -> tuple[np.ndarray, np.ndarr
     return xs, xs, q.numpy().reshape(grid, grid)
 
 
-def run(scale: str, out: Path, seed: int = 0) -> dict:
+def run(scale: str, out: Path, seed: int = 0, kappa: float | None = None) -> dict:
     """Train the distributional and the scalar head; write quantiles, grids, figures and a summary."""
     import matplotlib
 
@@ -138,6 +143,8 @@ def run(scale: str, out: Path, seed: int = 0) -> dict:
     if scale not in BANDIT_SCALES:
         raise ValueError(f"unknown scale {scale!r}; expected one of {tuple(BANDIT_SCALES)}")
     settings = BANDIT_SCALES[scale]
+    if kappa is not None:
+        settings = dataclasses.replace(settings, kappa=kappa)
     out.mkdir(parents=True, exist_ok=True)
     summary: dict = {"scale": scale, "seed": seed, "settings": {k: v for k, v in settings.__dict__.items()}}
     exact = [float(expected_reward(x, y)) for x, y in PROBE_POINTS]
@@ -196,9 +203,10 @@ def main(argv: list[str] | None = None) -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--scale", default="cpu", choices=tuple(BANDIT_SCALES))
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--kappa", type=float, default=None, help="Huber threshold (default 0.1)")
     parser.add_argument("--out", default="data/bandit_cpu")
     args = parser.parse_args(argv)
-    summary = run(args.scale, Path(args.out), args.seed)
+    summary = run(args.scale, Path(args.out), args.seed, args.kappa)
     print(json.dumps(summary, indent=2))
     return 0
 
