@@ -12,28 +12,18 @@ forward + backward of each. Writes data/benchmarks/reference_formulation.csv.
 from __future__ import annotations
 
 import argparse
-import csv
 import statistics
 import time
 from pathlib import Path
 
 import torch
+from update_microbench import fill
 
 from rbf_tutorial import RBFDQN, preset
 from rbf_tutorial.losses import quantile_huber_loss
 from rbf_tutorial.rbf import rbf_weights
 from rbf_tutorial.targets import bootstrap_target
-
-from update_microbench import fill
-
-
-def batch_tensors(agent: RBFDQN):
-    config = agent.config
-    batch = agent.buffer.sample(config.batch_size)
-    as_t = lambda x: torch.as_tensor(x, device=agent.device)  # noqa: E731
-    rewards = as_t(batch.rewards).clamp(-config.reward_clip, config.reward_clip)
-    discounts = as_t(config.gamma ** batch.steps.astype("float32") * (1.0 - batch.terminated))
-    return as_t(batch.obs), as_t(batch.actions), rewards, as_t(batch.next_obs), discounts
+from rbf_tutorial.trainer import write_csv
 
 
 def library_loss(agent: RBFDQN, obs, actions, rewards, next_obs, discounts) -> torch.Tensor:
@@ -81,7 +71,9 @@ def timed(agent: RBFDQN, loss_fn, inputs, repeats: int) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--tasks", nargs="+", default=["Pendulum-v1", "HalfCheetah-v5"])
     parser.add_argument("--scales", nargs="+", default=["cpu", "paper"])
     parser.add_argument("--repeats", type=int, default=5)
@@ -96,30 +88,38 @@ def main() -> None:
             fill(agent, 2 * agent.config.batch_size)
             agent.online.eval()  # no dropout: both formulations see identical networks
             agent.target.eval()
-            inputs = batch_tensors(agent)
+            inputs = agent.batch_tensors(agent.buffer.sample(agent.config.batch_size))
             lib_loss, lib_grads = forward_backward(agent, library_loss, inputs)
             ref_loss, ref_grads = forward_backward(agent, reference_loss, inputs)
             max_grad_diff = max(float((a - b).abs().max()) for a, b in zip(lib_grads, ref_grads))
             equal = abs(lib_loss - ref_loss) <= 1e-5 * max(1.0, abs(ref_loss)) and all(
-                torch.allclose(a, b, rtol=1e-4, atol=1e-6) for a, b in zip(lib_grads, ref_grads))
+                torch.allclose(a, b, rtol=1e-4, atol=1e-6) for a, b in zip(lib_grads, ref_grads)
+            )
             lib_s = timed(agent, library_loss, inputs, args.repeats)
             ref_s = timed(agent, reference_loss, inputs, args.repeats)
-            row = {"task": task, "scale": scale, "device": str(agent.device), "threads": torch.get_num_threads(),
-                   "library_ms": round(1e3 * lib_s, 2), "reference_ms": round(1e3 * ref_s, 2),
-                   "speedup": round(ref_s / lib_s, 3), "library_loss": lib_loss, "reference_loss": ref_loss,
-                   "max_abs_grad_diff": max_grad_diff, "outputs_equal": equal}
+            row = {
+                "task": task,
+                "scale": scale,
+                "device": str(agent.device),
+                "threads": torch.get_num_threads(),
+                "library_ms": round(1e3 * lib_s, 2),
+                "reference_ms": round(1e3 * ref_s, 2),
+                "speedup": round(ref_s / lib_s, 3),
+                "library_loss": lib_loss,
+                "reference_loss": ref_loss,
+                "max_abs_grad_diff": max_grad_diff,
+                "outputs_equal": equal,
+            }
             rows.append(row)
-            print(f"{task:<16}{scale:<7}{row['library_ms']:>11.1f}{row['reference_ms']:>13.1f}"
-                  f"{row['speedup']:>9.2f}  {'equal' if equal else 'DIFFER'} (loss {lib_loss:.6g} vs "
-                  f"{ref_loss:.6g}, max grad diff {max_grad_diff:.1e})", flush=True)
+            print(
+                f"{task:<16}{scale:<7}{row['library_ms']:>11.1f}{row['reference_ms']:>13.1f}"
+                f"{row['speedup']:>9.2f}  {'equal' if equal else 'DIFFER'} (loss {lib_loss:.6g} vs "
+                f"{ref_loss:.6g}, max grad diff {max_grad_diff:.1e})",
+                flush=True,
+            )
             agent.env.close()
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with open(out, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    print(f"wrote {out}")
+    write_csv(Path(args.out), list(rows[0]), rows)
+    print(f"wrote {args.out}")
 
 
 if __name__ == "__main__":

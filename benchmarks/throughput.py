@@ -11,7 +11,6 @@ steps (so that every agent is updating). Writes data/benchmarks/throughput.csv.
 from __future__ import annotations
 
 import argparse
-import csv
 import dataclasses
 import time
 from pathlib import Path
@@ -19,12 +18,18 @@ from pathlib import Path
 import torch
 
 from rbf_tutorial import RBFDQN, make_env, preset
+from rbf_tutorial.trainer import write_csv
 
 
 def ours(task: str, variant: str, steps: int, warmup: int) -> float:
     config = preset(task, variant, "cpu")
-    config = dataclasses.replace(config, eval_every=10**9, checkpoint_every=10**9,
-                                 total_steps=warmup + steps, learning_starts=min(config.learning_starts, warmup))
+    config = dataclasses.replace(
+        config,
+        eval_every=10**9,
+        checkpoint_every=10**9,
+        total_steps=warmup + steps,
+        learning_starts=min(config.learning_starts, warmup),
+    )
     agent = RBFDQN(config, seed=0, device="cpu")
     agent.learn(warmup, progress_bar=False)
     start = time.perf_counter()
@@ -43,7 +48,9 @@ def sac(task: str, steps: int, warmup: int) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--tasks", nargs="+", default=["Pendulum-v1", "Hopper-v5"])
     parser.add_argument("--steps", type=int, default=1500)
     parser.add_argument("--warmup", type=int, default=500)
@@ -57,17 +64,19 @@ def main() -> None:
             results[f"RBF-DQN {variant} (cpu)"] = ours(task, variant, args.steps, args.warmup)
         for name, sps in results.items():
             ratio = sps / results["SB3 SAC (defaults)"]
-            rows.append({"task": task, "agent": name, "steps_per_second": round(sps, 1),
-                         "ratio_to_sac": round(ratio, 2), "threads": torch.get_num_threads(),
-                         "timed_steps": args.steps})
+            rows.append(
+                {
+                    "task": task,
+                    "agent": name,
+                    "steps_per_second": round(sps, 1),
+                    "ratio_to_sac": round(ratio, 2),
+                    "threads": torch.get_num_threads(),
+                    "timed_steps": args.steps,
+                }
+            )
             print(f"{task:<14}{name:<26}{sps:>8.1f} steps/s  {ratio:>5.2f}x SAC", flush=True)
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with open(out, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    print(f"wrote {out}")
+    write_csv(Path(args.out), list(rows[0]), rows)
+    print(f"wrote {args.out}")
 
 
 if __name__ == "__main__":

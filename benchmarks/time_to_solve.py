@@ -11,7 +11,6 @@ Writes data/benchmarks/time_to_solve.csv.
 from __future__ import annotations
 
 import argparse
-import csv
 import dataclasses
 import statistics
 import time
@@ -22,6 +21,7 @@ import numpy as np
 import torch
 
 from rbf_tutorial import RBFDQN, make_env, preset
+from rbf_tutorial.trainer import write_csv
 
 TASK, THRESHOLD, EVERY, EPISODES = "Pendulum-v1", -200.0, 1000, 50
 
@@ -44,8 +44,9 @@ def greedy_returns(act, seed: int) -> np.ndarray:
 
 
 def ours(variant: str, seed: int, max_steps: int) -> tuple[float, float]:
-    config = dataclasses.replace(preset(TASK, variant, "cpu"), eval_every=EVERY, eval_episodes=EPISODES,
-                                 total_steps=max_steps)
+    config = dataclasses.replace(
+        preset(TASK, variant, "cpu"), eval_every=EVERY, eval_episodes=EPISODES, total_steps=max_steps
+    )
     agent = RBFDQN(config, seed=seed, device="cpu")
     found: list[tuple[float, float]] = []
 
@@ -85,32 +86,37 @@ def sac(seed: int, max_steps: int) -> tuple[float, float]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--variant", default="rainbow")
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
     parser.add_argument("--max-steps", type=int, default=20_000)
     parser.add_argument("--out", default="data/benchmarks/time_to_solve.csv")
     args = parser.parse_args()
     rows = []
-    print(f"torch threads: {torch.get_num_threads()}; threshold {THRESHOLD} on {EPISODES} greedy episodes "
-          f"every {EVERY} steps")
+    print(
+        f"torch threads: {torch.get_num_threads()}; threshold {THRESHOLD} on {EPISODES} greedy episodes "
+        f"every {EVERY} steps"
+    )
     for seed in args.seeds:
-        for name, fn in ((f"RBF-DQN {args.variant} (cpu)", lambda: ours(args.variant, seed, args.max_steps)),
-                         ("SB3 SAC (defaults)", lambda: sac(seed, args.max_steps))):
+        for name, fn in (
+            (f"RBF-DQN {args.variant} (cpu)", lambda: ours(args.variant, seed, args.max_steps)),
+            ("SB3 SAC (defaults)", lambda: sac(seed, args.max_steps)),
+        ):
             step, seconds = fn()
-            rows.append({"agent": name, "seed": seed, "steps_to_solve": step, "seconds_to_solve": round(seconds, 1)})
+            rows.append(
+                {"agent": name, "seed": seed, "steps_to_solve": step, "seconds_to_solve": round(seconds, 1)}
+            )
             print(f"seed {seed}  {name:<26} steps {step:>7}  seconds {seconds:>7.1f}", flush=True)
     for name in dict.fromkeys(r["agent"] for r in rows):
         mine = [r for r in rows if r["agent"] == name]
-        print(f"{name:<26} median steps {statistics.median(r['steps_to_solve'] for r in mine):>7}  "
-              f"median seconds {statistics.median(r['seconds_to_solve'] for r in mine):>7.1f}")
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with open(out, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    print(f"wrote {out}")
+        print(
+            f"{name:<26} median steps {statistics.median(r['steps_to_solve'] for r in mine):>7}  "
+            f"median seconds {statistics.median(r['seconds_to_solve'] for r in mine):>7.1f}"
+        )
+    write_csv(Path(args.out), list(rows[0]), rows)
+    print(f"wrote {args.out}")
 
 
 if __name__ == "__main__":

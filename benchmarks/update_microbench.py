@@ -11,7 +11,6 @@ measured in the same run; ratio = measured / floor (1.0 would be a perfect matmu
 from __future__ import annotations
 
 import argparse
-import csv
 import platform
 import statistics
 import time
@@ -22,6 +21,7 @@ import torch
 
 from rbf_tutorial import RBFDQN, preset
 from rbf_tutorial.flops import matmul_rate, update_flops
+from rbf_tutorial.trainer import write_csv
 
 VARIANTS = ["vanilla", "double", "per", "dueling", "distributional", "noisy", "nstep", "rainbow"]
 
@@ -51,7 +51,9 @@ def time_updates(agent: RBFDQN, repeats: int, warmup: int = 3) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--tasks", nargs="+", default=["Pendulum-v1", "Hopper-v5", "HalfCheetah-v5"])
     parser.add_argument("--scales", nargs="+", default=["quick", "cpu", "paper"])
     parser.add_argument("--variants", nargs="+", default=VARIANTS)
@@ -70,14 +72,18 @@ def main() -> None:
         for _ in range(20):
             a @ b
         torch.cuda.synchronize()
-        rate = 20 * 2 * 4096 ** 3 / (time.perf_counter() - t)
+        rate = 20 * 2 * 4096**3 / (time.perf_counter() - t)
     else:
         name = platform.processor() or platform.machine()
         rate = matmul_rate()
-    print(f"device: {name} ({device}), torch threads {torch.get_num_threads()}, "
-          f"float32 matmul rate {rate / 1e9:.1f} GFLOP/s")
+    print(
+        f"device: {name} ({device}), torch threads {torch.get_num_threads()}, "
+        f"float32 matmul rate {rate / 1e9:.1f} GFLOP/s"
+    )
     rows = []
-    header = f"{'task':<16}{'scale':<7}{'variant':<16}{'ms/update':>10}{'GFLOP':>9}{'floor ms':>10}{'ratio':>7}"
+    header = (
+        f"{'task':<16}{'scale':<7}{'variant':<16}{'ms/update':>10}{'GFLOP':>9}{'floor ms':>10}{'ratio':>7}"
+    )
     print(header)
     for task in args.tasks:
         for scale in args.scales:
@@ -88,22 +94,27 @@ def main() -> None:
                 seconds = time_updates(agent, args.repeats)
                 flops = update_flops(config, agent.obs_dim, agent.action_dim)["total"]
                 floor = flops / rate
-                row = {"task": task, "scale": scale, "variant": variant, "device": name,
-                       "threads": torch.get_num_threads(), "ms_per_update": round(1e3 * seconds, 3),
-                       "gflop_per_update": round(flops / 1e9, 4), "matmul_gflops": round(rate / 1e9, 1),
-                       "floor_ms": round(1e3 * floor, 3), "ratio_to_floor": round(seconds / floor, 2)}
+                row = {
+                    "task": task,
+                    "scale": scale,
+                    "variant": variant,
+                    "device": name,
+                    "threads": torch.get_num_threads(),
+                    "ms_per_update": round(1e3 * seconds, 3),
+                    "gflop_per_update": round(flops / 1e9, 4),
+                    "matmul_gflops": round(rate / 1e9, 1),
+                    "floor_ms": round(1e3 * floor, 3),
+                    "ratio_to_floor": round(seconds / floor, 2),
+                }
                 rows.append(row)
-                print(f"{task:<16}{scale:<7}{variant:<16}{row['ms_per_update']:>10.2f}"
-                      f"{row['gflop_per_update']:>9.3f}{row['floor_ms']:>10.2f}{row['ratio_to_floor']:>7.2f}",
-                      flush=True)
+                print(
+                    f"{task:<16}{scale:<7}{variant:<16}{row['ms_per_update']:>10.2f}"
+                    f"{row['gflop_per_update']:>9.3f}{row['floor_ms']:>10.2f}{row['ratio_to_floor']:>7.2f}",
+                    flush=True,
+                )
                 agent.env.close()
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with open(out, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    print(f"wrote {out}")
+    write_csv(Path(args.out), list(rows[0]), rows)
+    print(f"wrote {args.out}")
 
 
 if __name__ == "__main__":

@@ -27,10 +27,20 @@ def _point_mediapy_at_ffmpeg() -> None:
 
 _point_mediapy_at_ffmpeg()
 
-from .agent import CheckpointError, RBFDQN, TrainingDiverged  # noqa: E402
-from .config import Config  # noqa: E402
-from .envs import TASKS, make_env  # noqa: E402
-from .presets import SCALES, VARIANTS, preset  # noqa: E402
+from .agent import RBFDQN, CheckpointError, TrainingDiverged
+from .config import Config
+from .envs import TASKS, make_env
+from .presets import SCALES, VARIANTS, preset
 
-__all__ = ["QUICK", "RBFDQN", "Config", "preset", "make_env", "TASKS", "SCALES", "VARIANTS",
-           "CheckpointError", "TrainingDiverged"]
+__all__ = [
+    "QUICK",
+    "RBFDQN",
+    "SCALES",
+    "TASKS",
+    "VARIANTS",
+    "CheckpointError",
+    "Config",
+    "TrainingDiverged",
+    "make_env",
+    "preset",
+]

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import copy
 import os
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import gymnasium as gym
 import numpy as np
@@ -58,8 +58,9 @@ class RBFDQN:
     finite Box and its observation space a flat Box.
     """
 
-    def __init__(self, config: Config, env: gym.Env | str | None = None, seed: int | None = None,
-                 device: str = "auto"):
+    def __init__(
+        self, config: Config, env: gym.Env | str | None = None, seed: int | None = None, device: str = "auto"
+    ):
         if not isinstance(config, Config):
             raise ValueError(f"config must be a rbf_tutorial.Config, got {type(config).__name__}")
         config.validate()
@@ -72,8 +73,11 @@ class RBFDQN:
             self.env_id, self.env_kwargs = config.task if env is None else env, {}
         else:
             self.env_id = self.env.spec.id if self.env.spec is not None else config.task
-            self.env_kwargs = {k: v for k, v in (self.env.spec.kwargs if self.env.spec else {}).items()
-                               if isinstance(v, (bool, int, float, str))}
+            self.env_kwargs = {
+                k: v
+                for k, v in (self.env.spec.kwargs if self.env.spec else {}).items()
+                if isinstance(v, (bool, int, float, str))
+            }
         self.obs_dim = int(self.env.observation_space.shape[0])
         self.action_low = self.env.action_space.low.astype(np.float32)
         self.action_high = self.env.action_space.high.astype(np.float32)
@@ -85,8 +89,9 @@ class RBFDQN:
         self.online = RBFQNetwork(self.obs_dim, self.action_low, self.action_high, config).to(self.device)
         self.target = copy.deepcopy(self.online)
         self.target.requires_grad_(False)
-        self.optimizer = torch.optim.Adam(self.online.parameter_groups(config.lr, config.lr_location),
-                                          fused=True)  # one fused kernel over all parameters
+        self.optimizer = torch.optim.Adam(
+            self.online.parameter_groups(config.lr, config.lr_location), fused=True
+        )  # one fused kernel over all parameters
         buffer_cls = PrioritizedReplay if config.per else ReplayBuffer
         kwargs = dict(alpha=config.per_alpha, eps=config.per_eps) if config.per else {}
         self.buffer = buffer_cls(config.buffer_size, self.obs_dim, self.action_dim, self.rng, **kwargs)
@@ -141,8 +146,14 @@ class RBFDQN:
             if self.rng.random() < eps:
                 return self.rng.uniform(self.action_low, self.action_high).astype(np.float32)
             return self._greedy(obs[None])[0]
-        noise = self.rng.normal(0.0, config.gaussian_sigma, self.action_dim) * (self.action_high - self.action_low) / 2
-        return np.clip(self._greedy(obs[None])[0] + noise, self.action_low, self.action_high).astype(np.float32)
+        noise = (
+            self.rng.normal(0.0, config.gaussian_sigma, self.action_dim)
+            * (self.action_high - self.action_low)
+            / 2
+        )
+        return np.clip(self._greedy(obs[None])[0] + noise, self.action_low, self.action_high).astype(
+            np.float32
+        )
 
     @property
     def epsilon(self) -> float:
@@ -156,19 +167,28 @@ class RBFDQN:
         for t in self.nstep.push(obs, action, reward, next_obs, terminated, truncated):
             self.buffer.add(t.obs, t.action, t.reward, t.next_obs, t.terminated, t.steps)
 
+    def batch_tensors(self, batch) -> tuple[torch.Tensor, ...]:
+        """A sampled Batch as tensors on the device: (obs, actions, rewards clipped to +-reward_clip,
+        next_obs, discounts gamma^k (1 - terminated))."""
+        config, device = self.config, self.device
+        obs = torch.as_tensor(batch.obs, device=device)
+        actions = torch.as_tensor(batch.actions, device=device)
+        next_obs = torch.as_tensor(batch.next_obs, device=device)
+        rewards = torch.as_tensor(batch.rewards, device=device).clamp(-config.reward_clip, config.reward_clip)
+        discounts = config.gamma ** batch.steps.astype(np.float32) * (1.0 - batch.terminated)
+        return obs, actions, rewards, next_obs, torch.as_tensor(discounts, device=device)
+
     def update(self) -> torch.Tensor:
         """One gradient step on a sampled batch; returns the loss as a 0-d tensor (no host sync)."""
-        config, device = self.config, self.device
+        config = self.config
         if config.per:
-            beta = annealed_beta(self.num_timesteps, config.total_steps, config.per_beta_start,
-                                 config.per_beta_end)
+            beta = annealed_beta(
+                self.num_timesteps, config.total_steps, config.per_beta_start, config.per_beta_end
+            )
             batch = self.buffer.sample(config.batch_size, beta)
         else:
             batch = self.buffer.sample(config.batch_size)
-        as_t = lambda x: torch.as_tensor(x, device=device)  # noqa: E731
-        obs, actions, next_obs = as_t(batch.obs), as_t(batch.actions), as_t(batch.next_obs)
-        rewards = as_t(batch.rewards).clamp(-config.reward_clip, config.reward_clip)
-        discounts = as_t(config.gamma ** batch.steps.astype(np.float32) * (1.0 - batch.terminated))
+        obs, actions, rewards, next_obs, discounts = self.batch_tensors(batch)
 
         self.online.train()
         self.target.locations.eval()
@@ -182,7 +202,7 @@ class RBFDQN:
             per_sample = td_loss(pred, target, config.td_loss)
             priorities = (target - pred).abs()
         if config.per:
-            loss = (per_sample * as_t(batch.weights)).mean()
+            loss = (per_sample * torch.as_tensor(batch.weights, device=self.device)).mean()
         else:
             loss = per_sample.mean()
 
@@ -205,9 +225,14 @@ class RBFDQN:
         self.num_updates += 1
         return loss.detach()
 
-    def learn(self, total_steps: int | None = None, callback: Callable | None = None,
-              run_dir: str | os.PathLike | None = None, progress_bar: bool = True,
-              resume: bool = False) -> "RBFDQN":
+    def learn(
+        self,
+        total_steps: int | None = None,
+        callback: Callable | None = None,
+        run_dir: str | os.PathLike | None = None,
+        progress_bar: bool = True,
+        resume: bool = False,
+    ) -> RBFDQN:
         """Train until num_timesteps reaches total_steps (default config.total_steps).
 
         callback(agent, info) is called after every evaluation; returning False stops training.
@@ -215,8 +240,14 @@ class RBFDQN:
         """
         from .trainer import train
 
-        train(self, total_steps or self.config.total_steps, callback=callback, run_dir=run_dir,
-              progress_bar=progress_bar, resume=resume)
+        train(
+            self,
+            total_steps or self.config.total_steps,
+            callback=callback,
+            run_dir=run_dir,
+            progress_bar=progress_bar,
+            resume=resume,
+        )
         return self
 
     # ------------------------------------------------------------------ evaluation
@@ -262,8 +293,13 @@ class RBFDQN:
             "online": self.online.state_dict(),
             "target": self.target.state_dict(),
             "optimizer": self.optimizer.state_dict(),
-            "counters": {"timesteps": self.num_timesteps, "updates": self.num_updates,
-                         "episodes": self.num_episodes, "elapsed_seconds": self.elapsed_seconds, "eval_seconds": self.eval_seconds},
+            "counters": {
+                "timesteps": self.num_timesteps,
+                "updates": self.num_updates,
+                "episodes": self.num_episodes,
+                "elapsed_seconds": self.elapsed_seconds,
+                "eval_seconds": self.eval_seconds,
+            },
             "rng": {"numpy": _jsonable(self.rng.bit_generator.state), "torch": torch.get_rng_state()},
         }
 
@@ -291,20 +327,26 @@ class RBFDQN:
         try:
             state = torch.load(path, map_location="cpu", weights_only=True)
         except Exception as error:  # truncated zip, garbage bytes, a pickle with arbitrary objects
-            raise CheckpointError(f"{path} is not a readable RBF-DQN checkpoint (corrupt, truncated, or "
-                                  f"not written by RBFDQN.save): {type(error).__name__}: "
-                                  f"{str(error).splitlines()[0] if str(error) else ''}") from None
+            raise CheckpointError(
+                f"{path} is not a readable RBF-DQN checkpoint (corrupt, truncated, or "
+                f"not written by RBFDQN.save): {type(error).__name__}: "
+                f"{str(error).splitlines()[0] if str(error) else ''}"
+            ) from None
         if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
             raise CheckpointError(f"{path} is not an RBF-DQN checkpoint of format {CHECKPOINT_FORMAT}")
         return state
 
     def load_state_dict(self, state: dict, buffer_path: Path | None = None) -> None:
-        if state["obs_dim"] != self.obs_dim or state["action_low"] != self.action_low.tolist() or \
-                state["action_high"] != self.action_high.tolist():
+        if (
+            state["obs_dim"] != self.obs_dim
+            or state["action_low"] != self.action_low.tolist()
+            or state["action_high"] != self.action_high.tolist()
+        ):
             raise CheckpointError(
                 f"checkpoint was made for observations of size {state['obs_dim']} and actions in "
                 f"[{state['action_low']}, {state['action_high']}], but this environment has "
-                f"{self.obs_dim} and [{self.action_low.tolist()}, {self.action_high.tolist()}]")
+                f"{self.obs_dim} and [{self.action_low.tolist()}, {self.action_high.tolist()}]"
+            )
         try:
             self.online.load_state_dict(state["online"])
             self.target.load_state_dict(state["target"])
@@ -323,8 +365,7 @@ class RBFDQN:
                 self.buffer.load_state_dict({k: data[k] for k in data.files})
 
     @classmethod
-    def load(cls, path: str | os.PathLike, env: gym.Env | str | None = None,
-             device: str = "auto") -> "RBFDQN":
+    def load(cls, path: str | os.PathLike, env: gym.Env | str | None = None, device: str = "auto") -> RBFDQN:
         """Rebuild an agent from a checkpoint (the replay buffer too if saved beside it)."""
         path = Path(path)
         state = cls.read_checkpoint(path)
@@ -333,8 +374,11 @@ class RBFDQN:
         except (TypeError, ValueError) as error:
             raise CheckpointError(f"{path} holds an incompatible config: {error}") from None
         if env is None:
-            env = make_env(state["env_id"], **state.get("env_kwargs", {})) if state.get("env_kwargs") \
+            env = (
+                make_env(state["env_id"], **state.get("env_kwargs", {}))
+                if state.get("env_kwargs")
                 else state["env_id"]
+            )
         agent = cls(config, env, seed=state["seed"], device=device)
         agent.load_state_dict(state, path.with_suffix(".buffer.npz"))
         return agent

@@ -32,7 +32,7 @@ PROBE_POINTS = ((-1.8, 0.0), (0.0, 0.0), (1.8, 0.0))
 def reward_components(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """The three reward components at (x, y) -> [3, *x.shape]."""
     x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
-    return np.stack([np.sin(x ** 2 + y ** 2), np.full_like(x, 2.0), np.cbrt(x / 10.0) + 1.5])
+    return np.stack([np.sin(x**2 + y**2), np.full_like(x, 2.0), np.cbrt(x / 10.0) + 1.5])
 
 
 def expected_reward(x, y) -> np.ndarray:
@@ -70,23 +70,45 @@ BANDIT_SCALES = {
     # the reference's N = Q = 200 and about 50k updates
     "paper": BanditSettings(),
     # about 1/20 of the paper's FLOPs per update; a few minutes on 2 cores
-    "cpu": BanditSettings(n_centroids=50, n_quantiles=50, value_hidden=(256, 256), location_hidden=(256,),
-                          updates=6_000, n_samples=50_000),
-    "quick": BanditSettings(n_centroids=16, n_quantiles=24, value_hidden=(64, 64), location_hidden=(64,),
-                            updates=600, batch_size=128, n_samples=10_000),
+    "cpu": BanditSettings(
+        n_centroids=50,
+        n_quantiles=50,
+        value_hidden=(256, 256),
+        location_hidden=(256,),
+        updates=6_000,
+        n_samples=50_000,
+    ),
+    "quick": BanditSettings(
+        n_centroids=16,
+        n_quantiles=24,
+        value_hidden=(64, 64),
+        location_hidden=(64,),
+        updates=600,
+        batch_size=128,
+        n_samples=10_000,
+    ),
 }
 
 
 def make_network(settings: BanditSettings, distributional: bool) -> RBFQNetwork:
-    config = Config(task="bandit", n_centroids=settings.n_centroids, n_quantiles=settings.n_quantiles,
-                    value_hidden=settings.value_hidden, location_hidden=settings.location_hidden,
-                    beta=settings.beta, lr=settings.lr, lr_location=settings.lr_location,
-                    distributional=distributional, location_dropout=0.0)
+    config = Config(
+        task="bandit",
+        n_centroids=settings.n_centroids,
+        n_quantiles=settings.n_quantiles,
+        value_hidden=settings.value_hidden,
+        location_hidden=settings.location_hidden,
+        beta=settings.beta,
+        lr=settings.lr,
+        lr_location=settings.lr_location,
+        distributional=distributional,
+        location_dropout=0.0,
+    )
     return RBFQNetwork(1, LOW, HIGH, config)
 
 
-def train(settings: BanditSettings, distributional: bool = True, seed: int = 0,
-          log_every: int = 500) -> tuple[RBFQNetwork, list[tuple[int, float]]]:
+def train(
+    settings: BanditSettings, distributional: bool = True, seed: int = 0, log_every: int = 500
+) -> tuple[RBFQNetwork, list[tuple[int, float]]]:
     """Regress the RBF head on a fixed dataset of uniformly random actions and sampled rewards
     (gamma = 0: the target is the reward). Returns the network and (update, mean loss) pairs."""
     torch.manual_seed(seed)
@@ -156,14 +178,29 @@ def run(scale: str, out: Path, seed: int = 0, kappa: float | None = None) -> dic
         xs, ys, q = learned_mean(net)
         truth = expected_reward(*np.meshgrid(xs, ys, indexing="xy"))
         np.savetxt(out / f"{name}_mean_grid.csv", q, delimiter=",", fmt="%.5f")
-        np.savetxt(out / f"{name}_loss.csv", np.array(history), delimiter=",", header="update,loss",
-                   fmt=["%d", "%.6f"], comments="")
-        entry = {"train_seconds": round(seconds, 1), "grid_mean_abs_error": float(np.abs(q - truth).mean()),
-                 "grid_max_abs_error": float(np.abs(q - truth).max())}
+        np.savetxt(
+            out / f"{name}_loss.csv",
+            np.array(history),
+            delimiter=",",
+            header="update,loss",
+            fmt=["%d", "%.6f"],
+            comments="",
+        )
+        entry = {
+            "train_seconds": round(seconds, 1),
+            "grid_mean_abs_error": float(np.abs(q - truth).mean()),
+            "grid_max_abs_error": float(np.abs(q - truth).max()),
+        }
         if distributional:
             quantiles = learned_quantiles(net)
-            np.savetxt(out / "quantiles.csv", quantiles.T, delimiter=",", fmt="%.5f",
-                       header=",".join(f"q_at_{x:+.1f}_{y:+.1f}" for x, y in PROBE_POINTS), comments="")
+            np.savetxt(
+                out / "quantiles.csv",
+                quantiles.T,
+                delimiter=",",
+                fmt="%.5f",
+                header=",".join(f"q_at_{x:+.1f}_{y:+.1f}" for x, y in PROBE_POINTS),
+                comments="",
+            )
             entry["learned_means_at_probes"] = [float(v) for v in quantiles.mean(1)]
         else:
             actions = torch.tensor(PROBE_POINTS, dtype=torch.float32).unsqueeze(0)
@@ -199,8 +236,11 @@ def plot_quantile_histograms(quantiles: np.ndarray, title_suffix: str = ""):
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m rbf_tutorial.bandit", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog="python -m rbf_tutorial.bandit",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("--scale", default="cpu", choices=tuple(BANDIT_SCALES))
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--kappa", type=float, default=None, help="Huber threshold (default 0.1)")
@@ -215,5 +255,15 @@ if __name__ == "__main__":
     raise SystemExit(main())
 
 
-__all__ = ["BANDIT_SCALES", "BanditSettings", "expected_reward", "learned_mean", "learned_quantiles",
-           "plot_quantile_histograms", "reward_components", "run", "sample_rewards", "train"]
+__all__ = [
+    "BANDIT_SCALES",
+    "BanditSettings",
+    "expected_reward",
+    "learned_mean",
+    "learned_quantiles",
+    "plot_quantile_histograms",
+    "reward_components",
+    "run",
+    "sample_rewards",
+    "train",
+]

@@ -125,18 +125,29 @@ class Config:
             if not ok:
                 raise ValueError(f"Config.{name}={getattr(self, name)!r} is invalid: expected {accepted}")
 
-        positive_ints = ["total_steps", "n_centroids", "batch_size", "buffer_size", "updates_per_step",
-                         "steps_per_episode", "n_quantiles", "n_step", "eval_every", "eval_episodes",
-                         "checkpoint_every"]
+        positive_ints = [
+            "total_steps",
+            "n_centroids",
+            "batch_size",
+            "buffer_size",
+            "updates_per_step",
+            "steps_per_episode",
+            "n_quantiles",
+            "n_step",
+            "eval_every",
+            "eval_episodes",
+            "checkpoint_every",
+        ]
         for name in positive_ints:
             value = getattr(self, name)
-            need(isinstance(value, int) and not isinstance(value, bool) and value > 0, name,
-                 "a positive integer")
-        for name in ["beta", "lr", "lr_location", "reward_clip", "epsilon_exponent", "kappa",
-                     "noisy_sigma0"]:
+            need(
+                isinstance(value, int) and not isinstance(value, bool) and value > 0,
+                name,
+                "a positive integer",
+            )
+        for name in ["beta", "lr", "lr_location", "reward_clip", "epsilon_exponent", "kappa", "noisy_sigma0"]:
             value = getattr(self, name)
-            need(isinstance(value, (int, float)) and value > 0 and value == value, name,
-                 "a positive number")
+            need(isinstance(value, (int, float)) and value > 0 and value == value, name, "a positive number")
         need(0.0 <= self.gamma <= 1.0, "gamma", "a number in [0, 1]")
         need(0.0 < self.tau <= 1.0, "tau", "a number in (0, 1]")
         need(0.0 <= self.location_dropout < 1.0, "location_dropout", "a probability in [0, 1)")
@@ -146,17 +157,25 @@ class Config:
         need(0.0 <= self.per_beta_end <= 1.0, "per_beta_end", "a number in [0, 1]")
         need(self.per_eps > 0, "per_eps", "a positive number")
         need(self.grad_clip is None or self.grad_clip > 0, "grad_clip", "None or a positive number")
-        need(all(h > 0 for h in self.value_hidden) and len(self.value_hidden) > 0, "value_hidden",
-             "a non-empty tuple of positive widths")
-        need(all(h > 0 for h in self.location_hidden) and len(self.location_hidden) > 0,
-             "location_hidden", "a non-empty tuple of positive widths")
+        need(
+            all(h > 0 for h in self.value_hidden) and len(self.value_hidden) > 0,
+            "value_hidden",
+            "a non-empty tuple of positive widths",
+        )
+        need(
+            all(h > 0 for h in self.location_hidden) and len(self.location_hidden) > 0,
+            "location_hidden",
+            "a non-empty tuple of positive widths",
+        )
         need(self.dueling_operator in DUELING_OPERATORS, "dueling_operator", f"one of {DUELING_OPERATORS}")
         need(self.td_loss in TD_LOSSES, "td_loss", f"one of {TD_LOSSES}")
-        need(self.quantile_reduction in QUANTILE_REDUCTIONS, "quantile_reduction",
-             f"one of {QUANTILE_REDUCTIONS}")
+        need(
+            self.quantile_reduction in QUANTILE_REDUCTIONS,
+            "quantile_reduction",
+            f"one of {QUANTILE_REDUCTIONS}",
+        )
         need(self.exploration in EXPLORATIONS, "exploration", f"one of {EXPLORATIONS}")
-        need(self.batch_size <= self.buffer_size, "batch_size",
-             f"at most buffer_size={self.buffer_size}")
+        need(self.batch_size <= self.buffer_size, "batch_size", f"at most buffer_size={self.buffer_size}")
         need(self.learning_starts >= 0, "learning_starts", "a non-negative integer")
         need(isinstance(self.task, str) and self.task != "", "task", "a Gymnasium environment id")
 
@@ -172,7 +191,7 @@ class Config:
         return json.dumps(self.to_dict(), indent=2, sort_keys=True)
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "Config":
+    def from_dict(cls, data: dict[str, Any]) -> Config:
         """Rebuild a Config; unknown keys are an error naming them."""
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(data) - known)

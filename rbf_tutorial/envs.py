@@ -5,8 +5,15 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-TASKS = ("Pendulum-v1", "LunarLanderContinuous-v3", "BipedalWalker-v3", "Hopper-v5",
-         "HalfCheetah-v5", "Ant-v5", "Humanoid-v5")
+TASKS = (
+    "Pendulum-v1",
+    "LunarLanderContinuous-v3",
+    "BipedalWalker-v3",
+    "Hopper-v5",
+    "HalfCheetah-v5",
+    "Ant-v5",
+    "Humanoid-v5",
+)
 """The paper's seven tasks under today's Gymnasium ids."""
 
 
@@ -16,8 +23,10 @@ def _make(task: str, **kwargs) -> gym.Env:
     try:
         return gym.make(task, **kwargs)
     except gym.error.Error as error:  # unknown id, missing dependency, bad version
-        raise ValueError(f"cannot make environment {task!r}: {error}. The paper's tasks are {TASKS}; "
-                         "any Gymnasium id with a finite Box action space works.") from None
+        raise ValueError(
+            f"cannot make environment {task!r}: {error}. The paper's tasks are {TASKS}; "
+            "any Gymnasium id with a finite Box action space works."
+        ) from None
 
 
 def check_env(env: gym.Env) -> None:
@@ -25,16 +34,22 @@ def check_env(env: gym.Env) -> None:
     name = env.spec.id if env.spec is not None else type(env).__name__
     act, obs = env.action_space, env.observation_space
     if not isinstance(act, gym.spaces.Box):
-        raise ValueError(f"{name}: RBF-DQN needs a continuous Box action space, got {act}. "
-                         "Discrete and multi-discrete spaces are not supported.")
+        raise ValueError(
+            f"{name}: RBF-DQN needs a continuous Box action space, got {act}. "
+            "Discrete and multi-discrete spaces are not supported."
+        )
     if len(act.shape) != 1 or not (np.all(np.isfinite(act.low)) and np.all(np.isfinite(act.high))):
-        raise ValueError(f"{name}: the action space must be a 1-D Box with finite bounds, got {act}. "
-                         "Wrap the environment to rescale unbounded actions onto a finite box.")
+        raise ValueError(
+            f"{name}: the action space must be a 1-D Box with finite bounds, got {act}. "
+            "Wrap the environment to rescale unbounded actions onto a finite box."
+        )
     if not np.all(act.high > act.low):
         raise ValueError(f"{name}: the action space needs high > low on every dimension, got {act}")
     if not isinstance(obs, gym.spaces.Box) or len(obs.shape) != 1:
-        raise ValueError(f"{name}: the observation space must be a flat 1-D Box, got {obs}. Use "
-                         "gymnasium.wrappers.FlattenObservation for dict or image observations.")
+        raise ValueError(
+            f"{name}: the observation space must be a flat 1-D Box, got {obs}. Use "
+            "gymnasium.wrappers.FlattenObservation for dict or image observations."
+        )
 
 
 def make_env(task: str | gym.Env, render_mode: str | None = None, **kwargs) -> gym.Env:

@@ -37,10 +37,11 @@ def update_flops(config: Config, obs_dim: int, action_dim: int) -> dict[str, flo
     }
     if config.double:
         parts["online value+location s' (argmax)"] = B * (trunk + head_mean + location)
-    n_params = (sum(a * b + b for a, b in zip([obs_dim, *config.value_hidden],
-                                              [*config.value_hidden, N * Q])) * streams
-                + sum(a * b + b for a, b in zip([obs_dim, *config.location_hidden],
-                                                [*config.location_hidden, N * A])))
+    n_params = sum(
+        a * b + b for a, b in zip([obs_dim, *config.value_hidden], [*config.value_hidden, N * Q])
+    ) * streams + sum(
+        a * b + b for a, b in zip([obs_dim, *config.location_hidden], [*config.location_hidden, N * A])
+    )
     parts["Adam + Polyak"] = 14 * n_params
     parts["total"] = float(sum(parts.values()))
     return parts

@@ -46,8 +46,9 @@ class NoisyLinear(nn.Module):
         """The effective weight [out, in] and bias [out]: noisy in train mode, the mean in eval."""
         if not self.training:
             return self.weight_mu, self.bias_mu
-        weight = torch.addcmul(self.weight_mu, self.weight_sigma,
-                               torch.outer(self.epsilon_out, self.epsilon_in))
+        weight = torch.addcmul(
+            self.weight_mu, self.weight_sigma, torch.outer(self.epsilon_out, self.epsilon_in)
+        )
         bias = torch.addcmul(self.bias_mu, self.bias_sigma, self.epsilon_out)
         return weight, bias
 
@@ -86,7 +87,9 @@ def _linear(in_features: int, out_features: int, noisy: bool, sigma0: float) -> 
     return NoisyLinear(in_features, out_features, sigma0) if noisy else nn.Linear(in_features, out_features)
 
 
-def mlp_trunk(in_dim: int, hidden: tuple[int, ...], noisy: bool = False, sigma0: float = 0.5) -> nn.Sequential:
+def mlp_trunk(
+    in_dim: int, hidden: tuple[int, ...], noisy: bool = False, sigma0: float = 0.5
+) -> nn.Sequential:
     """Hidden layers with ReLU; noisy layers get layer normalisation before the ReLU (appendix A.2)."""
     layers: list[nn.Module] = []
     for width in hidden:
@@ -104,8 +107,15 @@ class CentroidLocations(nn.Module):
     obs [B, obs_dim] -> centroids [B, N, A].
     """
 
-    def __init__(self, obs_dim: int, low: np.ndarray, high: np.ndarray, n_centroids: int,
-                 hidden: tuple[int, ...] = (512,), dropout: float = 0.4):
+    def __init__(
+        self,
+        obs_dim: int,
+        low: np.ndarray,
+        high: np.ndarray,
+        n_centroids: int,
+        hidden: tuple[int, ...] = (512,),
+        dropout: float = 0.4,
+    ):
         super().__init__()
         low_t = torch.as_tensor(np.asarray(low, dtype=np.float32)).flatten()
         high_t = torch.as_tensor(np.asarray(high, dtype=np.float32)).flatten()
@@ -143,9 +153,17 @@ class CentroidValues(nn.Module):
     obs [B, obs_dim] -> values [B, N] (n_quantiles=None) or [B, N, Q].
     """
 
-    def __init__(self, obs_dim: int, n_centroids: int, hidden: tuple[int, ...] = (512, 512, 512),
-                 n_quantiles: int | None = None, dueling: bool = False, dueling_operator: str = "max",
-                 noisy: bool = False, sigma0: float = 0.5):
+    def __init__(
+        self,
+        obs_dim: int,
+        n_centroids: int,
+        hidden: tuple[int, ...] = (512, 512, 512),
+        n_quantiles: int | None = None,
+        dueling: bool = False,
+        dueling_operator: str = "max",
+        noisy: bool = False,
+        sigma0: float = 0.5,
+    ):
         super().__init__()
         self.obs_dim, self.n_centroids, self.n_quantiles = obs_dim, n_centroids, n_quantiles
         self.dueling, self.dueling_operator = dueling, dueling_operator
@@ -190,7 +208,9 @@ class CentroidValues(nn.Module):
         if not self.dueling:
             return out
         base_weight, base_bias = _weight_and_bias(self.base_head)
-        base = F.linear(self.base_trunk(obs), base_weight.mean(0, keepdim=True), base_bias.mean(0, keepdim=True))
+        base = F.linear(
+            self.base_trunk(obs), base_weight.mean(0, keepdim=True), base_bias.mean(0, keepdim=True)
+        )
         return self._combine(out, base)
 
     def reset_noise(self) -> None:
@@ -206,12 +226,24 @@ class RBFQNetwork(nn.Module):
         super().__init__()
         self.beta = float(config.beta)
         self.distributional = bool(config.distributional)
-        self.locations = CentroidLocations(obs_dim, action_low, action_high, config.n_centroids,
-                                           config.location_hidden, config.location_dropout)
-        self.values = CentroidValues(obs_dim, config.n_centroids, config.value_hidden,
-                                     config.n_quantiles if config.distributional else None,
-                                     config.dueling, config.dueling_operator, config.noisy,
-                                     config.noisy_sigma0)
+        self.locations = CentroidLocations(
+            obs_dim,
+            action_low,
+            action_high,
+            config.n_centroids,
+            config.location_hidden,
+            config.location_dropout,
+        )
+        self.values = CentroidValues(
+            obs_dim,
+            config.n_centroids,
+            config.value_hidden,
+            config.n_quantiles if config.distributional else None,
+            config.dueling,
+            config.dueling_operator,
+            config.noisy,
+            config.noisy_sigma0,
+        )
 
     def q(self, obs: Tensor, actions: Tensor) -> Tensor:
         """Q at actions: obs [B, obs_dim], actions [B, M, A] -> [B, M], or quantiles [B, M, Q]."""
@@ -226,5 +258,7 @@ class RBFQNetwork(nn.Module):
 
     def parameter_groups(self, lr: float, lr_location: float) -> list[dict]:
         """Adam groups: value side at lr, location side at lr_location (SPEC §1)."""
-        return [{"params": list(self.values.parameters()), "lr": lr},
-                {"params": list(self.locations.parameters()), "lr": lr_location}]
+        return [
+            {"params": list(self.values.parameters()), "lr": lr},
+            {"params": list(self.locations.parameters()), "lr": lr_location},
+        ]

@@ -36,13 +36,14 @@ class NStepAccumulator:
 
     def _emit_oldest(self, next_obs, terminated: bool) -> NStepTransition:
         obs, action = self._window[0][0], self._window[0][1]
-        reward = sum(self.gamma ** m * r for m, (_, _, r) in enumerate(self._window))
+        reward = sum(self.gamma**m * r for m, (_, _, r) in enumerate(self._window))
         transition = NStepTransition(obs, action, float(reward), next_obs, terminated, len(self._window))
         self._window.popleft()
         return transition
 
-    def push(self, obs, action, reward: float, next_obs, terminated: bool,
-             truncated: bool) -> list[NStepTransition]:
+    def push(
+        self, obs, action, reward: float, next_obs, terminated: bool, truncated: bool
+    ) -> list[NStepTransition]:
         """Add one environment step; returns the n-step transitions that are now complete."""
         self._window.append((obs, action, float(reward)))
         out = []

@@ -22,8 +22,9 @@ def mean_and_ci(curves: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.nd
     return steps, mean, half
 
 
-def plot_learning_curves(runs: dict[str, list[str | os.PathLike]], title: str = "", ax=None,
-                         threshold: float | None = None):
+def plot_learning_curves(
+    runs: dict[str, list[str | os.PathLike]], title: str = "", ax=None, threshold: float | None = None
+):
     """runs: label -> run directories (one per seed). Returns the matplotlib Axes."""
     import matplotlib.pyplot as plt
 

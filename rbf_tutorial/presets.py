@@ -10,46 +10,135 @@ SCALES = ("paper", "cpu", "quick")
 
 # SPEC §4 (paper appendix A.5): steps, N, beta, lr, lr_location, reward clip, steps per episode.
 PAPER_TASKS: dict[str, dict] = {
-    "Pendulum-v1": dict(total_steps=40_000, n_centroids=100, beta=1.0, lr=2.5e-4, lr_location=2.5e-5,
-                        reward_clip=20.0, steps_per_episode=200),
-    "LunarLanderContinuous-v3": dict(total_steps=200_000, n_centroids=100, beta=2.0, lr=2.5e-5,
-                                     lr_location=1e-6, reward_clip=20.0, steps_per_episode=200),
-    "BipedalWalker-v3": dict(total_steps=1_600_000, n_centroids=100, beta=2.0, lr=1e-5, lr_location=5e-6,
-                             reward_clip=20.0, steps_per_episode=1600),
-    "Hopper-v5": dict(total_steps=1_000_000, n_centroids=100, beta=0.15, lr=5e-5, lr_location=1e-5,
-                      reward_clip=50.0, steps_per_episode=1000),
-    "HalfCheetah-v5": dict(total_steps=2_000_000, n_centroids=500, beta=0.25, lr=1e-4,
-                           lr_location=7.5e-5, reward_clip=20.0, steps_per_episode=1000),
-    "Ant-v5": dict(total_steps=2_000_000, n_centroids=100, beta=0.10, lr=1e-5, lr_location=5e-6,
-                   reward_clip=20.0, steps_per_episode=1000, buffer_size=250_000),
-    "Humanoid-v5": dict(total_steps=2_000_000, n_centroids=500, beta=0.10, lr=1e-5, lr_location=5e-6,
-                        reward_clip=20.0, steps_per_episode=1000),
+    "Pendulum-v1": dict(
+        total_steps=40_000,
+        n_centroids=100,
+        beta=1.0,
+        lr=2.5e-4,
+        lr_location=2.5e-5,
+        reward_clip=20.0,
+        steps_per_episode=200,
+    ),
+    "LunarLanderContinuous-v3": dict(
+        total_steps=200_000,
+        n_centroids=100,
+        beta=2.0,
+        lr=2.5e-5,
+        lr_location=1e-6,
+        reward_clip=20.0,
+        steps_per_episode=200,
+    ),
+    "BipedalWalker-v3": dict(
+        total_steps=1_600_000,
+        n_centroids=100,
+        beta=2.0,
+        lr=1e-5,
+        lr_location=5e-6,
+        reward_clip=20.0,
+        steps_per_episode=1600,
+    ),
+    "Hopper-v5": dict(
+        total_steps=1_000_000,
+        n_centroids=100,
+        beta=0.15,
+        lr=5e-5,
+        lr_location=1e-5,
+        reward_clip=50.0,
+        steps_per_episode=1000,
+    ),
+    "HalfCheetah-v5": dict(
+        total_steps=2_000_000,
+        n_centroids=500,
+        beta=0.25,
+        lr=1e-4,
+        lr_location=7.5e-5,
+        reward_clip=20.0,
+        steps_per_episode=1000,
+    ),
+    "Ant-v5": dict(
+        total_steps=2_000_000,
+        n_centroids=100,
+        beta=0.10,
+        lr=1e-5,
+        lr_location=5e-6,
+        reward_clip=20.0,
+        steps_per_episode=1000,
+        buffer_size=250_000,
+    ),
+    "Humanoid-v5": dict(
+        total_steps=2_000_000,
+        n_centroids=500,
+        beta=0.10,
+        lr=1e-5,
+        lr_location=5e-6,
+        reward_clip=20.0,
+        steps_per_episode=1000,
+    ),
 }
 
 # cpu scale: a 2-core laptop. Sizes are cut where the update's FLOPs are (SPEC §6); the rates,
 # temperatures and clips stay the paper's. The measurements behind them: data/pendulum_cpu/README.md.
-CPU_STEPS = {"Pendulum-v1": 10_000, "LunarLanderContinuous-v3": 100_000, "BipedalWalker-v3": 300_000,
-             "Hopper-v5": 300_000, "HalfCheetah-v5": 300_000, "Ant-v5": 300_000, "Humanoid-v5": 300_000}
+CPU_STEPS = {
+    "Pendulum-v1": 10_000,
+    "LunarLanderContinuous-v3": 100_000,
+    "BipedalWalker-v3": 300_000,
+    "Hopper-v5": 300_000,
+    "HalfCheetah-v5": 300_000,
+    "Ant-v5": 300_000,
+    "Humanoid-v5": 300_000,
+}
 CPU_SIZES = dict(value_hidden=(256, 256), location_hidden=(256,), n_quantiles=32)
 CPU_CENTROIDS = {100: 50, 500: 100}
 CPU_NOTES = {
     "sizes": "value 2x256, location 1x256, Q=32, N halved (100->50) or /5 (500->100): about 1/10 "
-             "of the paper's FLOPs per update (SPEC §6)",
-    "total_steps": "Pendulum: -200 reached by 6k to 8k steps in the first measured runs, so 10k; MuJoCo: 300k, a few hours here",
+    "of the paper's FLOPs per update (SPEC §6)",
+    "total_steps": "Pendulum: -200 reached by 6k to 8k steps in the first measured runs, so 10k; "
+    "MuJoCo: 300k, a few hours here",
 }
 
 # quick scale: seconds per run, for CI and for running every notebook cell top to bottom.
-QUICK = dict(value_hidden=(32,), location_hidden=(32,), n_centroids=8, n_quantiles=8, batch_size=32,
-             buffer_size=5_000, learning_starts=32, eval_episodes=2, checkpoint_every=200)
+QUICK = dict(
+    value_hidden=(32,),
+    location_hidden=(32,),
+    n_centroids=8,
+    n_quantiles=8,
+    batch_size=32,
+    buffer_size=5_000,
+    learning_starts=32,
+    eval_episodes=2,
+    checkpoint_every=200,
+)
 QUICK_STEPS = 400
 
 # Each token switches on one Rainbow component; variant names join tokens with "_".
-TOKENS = {"dist": "distributional", "distributional": "distributional", "double": "double",
-          "per": "per", "dueling": "dueling", "noisy": "noisy", "nstep": "n_step"}
+TOKENS = {
+    "dist": "distributional",
+    "distributional": "distributional",
+    "double": "double",
+    "per": "per",
+    "dueling": "dueling",
+    "noisy": "noisy",
+    "nstep": "n_step",
+}
 NSTEP = 3
-VARIANTS = ("vanilla", "double", "per", "dueling", "distributional", "noisy", "nstep", "rainbow",
-            "dist_double", "dist_per", "double_per", "double_dueling_per", "dist_double_dueling",
-            "dist_double_dueling_per", "dist_dueling", "dueling_per")
+VARIANTS = (
+    "vanilla",
+    "double",
+    "per",
+    "dueling",
+    "distributional",
+    "noisy",
+    "nstep",
+    "rainbow",
+    "dist_double",
+    "dist_per",
+    "double_per",
+    "double_dueling_per",
+    "dist_double_dueling",
+    "dist_double_dueling_per",
+    "dist_dueling",
+    "dueling_per",
+)
 
 
 def variant_switches(variant: str) -> dict:
@@ -62,8 +151,10 @@ def variant_switches(variant: str) -> dict:
     names = ["dist", "double", "per"] if variant == "rainbow" else variant.split("_")
     for name in names:
         if name not in TOKENS:
-            raise ValueError(f"unknown variant {variant!r}: {name!r} is not a component. Known variants: "
-                             f"{', '.join(VARIANTS)}; or join components {sorted(set(TOKENS))} with '_'")
+            raise ValueError(
+                f"unknown variant {variant!r}: {name!r} is not a component. Known variants: "
+                f"{', '.join(VARIANTS)}; or join components {sorted(set(TOKENS))} with '_'"
+            )
         field = TOKENS[name]
         switches[field] = NSTEP if field == "n_step" else True
     return switches
@@ -72,8 +163,10 @@ def variant_switches(variant: str) -> dict:
 def preset(task: str = "Pendulum-v1", variant: str = "rainbow", scale: str = "cpu") -> Config:
     """The Config of `variant` on `task` at `scale` ('paper', 'cpu' or 'quick')."""
     if task not in PAPER_TASKS:
-        raise ValueError(f"no preset for task {task!r}; presets exist for {', '.join(PAPER_TASKS)}. "
-                         "For another environment: dataclasses.replace(preset(...), task='YourEnv-v0')")
+        raise ValueError(
+            f"no preset for task {task!r}; presets exist for {', '.join(PAPER_TASKS)}. "
+            "For another environment: dataclasses.replace(preset(...), task='YourEnv-v0')"
+        )
     if scale not in SCALES:
         raise ValueError(f"unknown scale {scale!r}; expected one of {SCALES}")
     values = dict(PAPER_TASKS[task])

@@ -18,8 +18,15 @@ class PrioritizedReplay(ReplayBuffer):
     """P(i) = p_i^alpha / sum_k p_k^alpha; new transitions enter at the current max priority;
     importance weights (N P(i))^-beta are normalised by their max over the batch."""
 
-    def __init__(self, capacity: int, obs_dim: int, action_dim: int, rng: np.random.Generator,
-                 alpha: float = 0.1, eps: float = 1e-6):
+    def __init__(
+        self,
+        capacity: int,
+        obs_dim: int,
+        action_dim: int,
+        rng: np.random.Generator,
+        alpha: float = 0.1,
+        eps: float = 1e-6,
+    ):
         super().__init__(capacity, obs_dim, action_dim, rng)
         self.alpha, self.eps = float(alpha), float(eps)
         self.tree = SumTree(capacity)
@@ -27,7 +34,7 @@ class PrioritizedReplay(ReplayBuffer):
 
     def add(self, obs, action, reward: float, next_obs, terminated: bool, steps: int = 1) -> int:
         i = super().add(obs, action, reward, next_obs, terminated, steps)
-        self.tree.update(i, self.max_priority ** self.alpha)
+        self.tree.update(i, self.max_priority**self.alpha)
         return i
 
     def sample(self, batch_size: int, beta: float = 0.4) -> Batch:
@@ -45,7 +52,7 @@ class PrioritizedReplay(ReplayBuffer):
         priorities = np.asarray(priorities, dtype=np.float64) + self.eps
         if not np.all(np.isfinite(priorities)):
             raise ValueError("priorities must be finite")
-        self.tree.update(indices, priorities ** self.alpha)
+        self.tree.update(indices, priorities**self.alpha)
         self.max_priority = max(self.max_priority, float(priorities.max()))
 
     def state_dict(self) -> dict:

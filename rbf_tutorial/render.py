@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import gymnasium as gym
 import numpy as np
@@ -35,8 +35,9 @@ def fast_mujoco_rendering(env: gym.Env) -> None:
     viewer.scn.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
 
 
-def make_render_env(task: str, width: int = 320, height: int = 240, fast: bool = True,
-                    **env_kwargs) -> gym.Env:
+def make_render_env(
+    task: str, width: int = 320, height: int = 240, fast: bool = True, **env_kwargs
+) -> gym.Env:
     """An `rgb_array` environment for rollouts (MuJoCo tasks at width x height, shadows off)."""
     size = dict(env_kwargs)
     spec = gym.spec("LunarLander-v3" if task == "LunarLanderContinuous-v3" else task)
@@ -47,13 +48,18 @@ def make_render_env(task: str, width: int = 320, height: int = 240, fast: bool =
         if fast:
             fast_mujoco_rendering(env)
     except (ImportError, RuntimeError, AttributeError) as error:
-        raise RuntimeError(f"{RENDER_HELP} (MUJOCO_GL={os.environ.get('MUJOCO_GL')!r}; "
-                           f"the error was: {error})") from error
+        raise RuntimeError(
+            f"{RENDER_HELP} (MUJOCO_GL={os.environ.get('MUJOCO_GL')!r}; the error was: {error})"
+        ) from error
     return env
 
 
-def rollout_frames(env: gym.Env, policy: Callable[[np.ndarray], np.ndarray] | None = None,
-                   max_steps: int = 1000, seed: int | None = None) -> tuple[list[np.ndarray], float]:
+def rollout_frames(
+    env: gym.Env,
+    policy: Callable[[np.ndarray], np.ndarray] | None = None,
+    max_steps: int = 1000,
+    seed: int | None = None,
+) -> tuple[list[np.ndarray], float]:
     """Run one episode, rendering every step. policy(obs) -> action; None acts at random.
 
     Returns (frames [T] of [H, W, 3] uint8, undiscounted return).
@@ -70,8 +76,9 @@ def rollout_frames(env: gym.Env, policy: Callable[[np.ndarray], np.ndarray] | No
         if terminated or truncated:
             break
     if frames[0] is None:
-        raise RuntimeError(f"the environment returned no frames: was it made with render_mode='rgb_array'? "
-                           f"{RENDER_HELP}")
+        raise RuntimeError(
+            f"the environment returned no frames: was it made with render_mode='rgb_array'? {RENDER_HELP}"
+        )
     return frames, total
 
 

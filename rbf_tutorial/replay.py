@@ -50,8 +50,15 @@ class ReplayBuffer:
         return i
 
     def _gather(self, indices: np.ndarray) -> Batch:
-        return Batch(self.obs[indices], self.actions[indices], self.rewards[indices],
-                     self.next_obs[indices], self.terminated[indices], self.steps[indices], indices)
+        return Batch(
+            self.obs[indices],
+            self.actions[indices],
+            self.rewards[indices],
+            self.next_obs[indices],
+            self.terminated[indices],
+            self.steps[indices],
+            indices,
+        )
 
     def sample(self, batch_size: int) -> Batch:
         """Uniform sample with replacement."""

@@ -31,7 +31,9 @@ class SumTree:
         indices = np.atleast_1d(np.asarray(indices, dtype=np.int64))
         priorities = np.broadcast_to(np.asarray(priorities, dtype=np.float64), indices.shape)
         if indices.size and (indices.min() < 0 or indices.max() >= self.capacity):
-            raise ValueError(f"indices must lie in [0, {self.capacity}), got {indices.min()}..{indices.max()}")
+            raise ValueError(
+                f"indices must lie in [0, {self.capacity}), got {indices.min()}..{indices.max()}"
+            )
         if not np.all(np.isfinite(priorities)) or np.any(priorities < 0):
             raise ValueError("priorities must be finite and non-negative")
         nodes = indices + self.leaf_offset

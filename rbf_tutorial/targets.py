@@ -15,16 +15,24 @@ from .rbf import greedy_action, rbf_weights
 
 
 @torch.no_grad()
-def bootstrap_target(online: RBFQNetwork, target: RBFQNetwork, next_obs: Tensor, rewards: Tensor,
-                     discounts: Tensor, double: bool) -> Tensor:
+def bootstrap_target(
+    online: RBFQNetwork,
+    target: RBFQNetwork,
+    next_obs: Tensor,
+    rewards: Tensor,
+    discounts: Tensor,
+    double: bool,
+) -> Tensor:
     """r + discount * Q_target(s', a*): returns [B] for scalar heads, [B, Q] for quantile heads.
 
     next_obs [B, obs_dim], rewards [B], discounts [B] (gamma^k, zero where the episode terminated).
     a* = argmax over centroids of Q_online(s', .) when double, of Q_target(s', .) otherwise.
     """
     if rewards.ndim != 1 or discounts.shape != rewards.shape or next_obs.shape[0] != rewards.shape[0]:
-        raise ValueError(f"expected next_obs [B, obs_dim], rewards [B], discounts [B], got "
-                         f"{tuple(next_obs.shape)}, {tuple(rewards.shape)}, {tuple(discounts.shape)}")
+        raise ValueError(
+            f"expected next_obs [B, obs_dim], rewards [B], discounts [B], got "
+            f"{tuple(next_obs.shape)}, {tuple(rewards.shape)}, {tuple(discounts.shape)}"
+        )
     target_centroids = target.locations(next_obs)
     target_values = target.values(next_obs)  # [B, N] or [B, N, Q]
     if double:  # eq. 5: the online network picks, the target network evaluates

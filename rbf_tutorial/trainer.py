@@ -14,19 +14,38 @@ import math
 import os
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import torch
 
-EVAL_FIELDS = ["step", "wall_seconds", "train_seconds", "mean_return", "std_return", "min_return", "max_return", "episodes"]
-EPISODE_FIELDS = ["step", "episode", "return", "length", "epsilon", "loss", "steps_per_second",
-                  "wall_seconds"]
+EVAL_FIELDS = [
+    "step",
+    "wall_seconds",
+    "train_seconds",
+    "mean_return",
+    "std_return",
+    "min_return",
+    "max_return",
+    "episodes",
+]
+EPISODE_FIELDS = [
+    "step",
+    "episode",
+    "return",
+    "length",
+    "epsilon",
+    "loss",
+    "steps_per_second",
+    "wall_seconds",
+]
 
 
 def write_csv(path: Path, fields: list[str], rows: list[dict]) -> None:
     """Write rows atomically: a temporary file, then a rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     with open(tmp, "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=fields)
@@ -57,8 +76,10 @@ class RunDirectory:
 
     def start(self, config_json: str, resume: bool) -> None:
         if not resume and self.last.exists():
-            raise ValueError(f"{self.root} already holds a run (checkpoints/last.pt); resume it with "
-                             "--resume (resume=True) or choose another --out directory")
+            raise ValueError(
+                f"{self.root} already holds a run (checkpoints/last.pt); resume it with "
+                "--resume (resume=True) or choose another --out directory"
+            )
         self.checkpoints.mkdir(parents=True, exist_ok=True)
         (self.root / "config.json").write_text(config_json)
 
@@ -80,8 +101,14 @@ def _tensorboard(root: Path):
     return SummaryWriter(str(root / "tensorboard"))
 
 
-def train(agent, total_steps: int, callback: Callable | None = None, run_dir=None,
-          progress_bar: bool = True, resume: bool = False) -> None:
+def train(
+    agent,
+    total_steps: int,
+    callback: Callable | None = None,
+    run_dir=None,
+    progress_bar: bool = True,
+    resume: bool = False,
+) -> None:
     """Run SPEC §3's loop on agent.env until agent.num_timesteps == total_steps."""
     from tqdm.auto import tqdm
 
@@ -98,9 +125,17 @@ def train(agent, total_steps: int, callback: Callable | None = None, run_dir=Non
             run.load_logs(agent.num_timesteps)
         run.start(config.to_json(), resume)
         if agent.num_timesteps == 0:
-            (run.root / "run.json").write_text(json.dumps(
-                {"env_id": agent.env_id, "seed": agent.seed, "device": str(agent.device),
-                 "total_steps": total_steps}, indent=2))
+            (run.root / "run.json").write_text(
+                json.dumps(
+                    {
+                        "env_id": agent.env_id,
+                        "seed": agent.seed,
+                        "device": str(agent.device),
+                        "total_steps": total_steps,
+                    },
+                    indent=2,
+                )
+            )
     writer = _tensorboard(run.root) if run is not None else None
     learning_starts = max(config.batch_size, config.learning_starts)
 
@@ -112,9 +147,13 @@ def train(agent, total_steps: int, callback: Callable | None = None, run_dir=Non
         if not torch.isfinite(loss_sum):
             if run is not None:
                 run.flush()
-            where = f"; the last good checkpoint is {run.last}" if run is not None and run.last.exists() else ""
-            raise TrainingDiverged(f"the loss became {float(loss_sum)} by step {agent.num_timesteps}: "
-                                   f"training stopped{where}. Try a smaller lr or reward_clip.") from None
+            where = (
+                f"; the last good checkpoint is {run.last}" if run is not None and run.last.exists() else ""
+            )
+            raise TrainingDiverged(
+                f"the loss became {float(loss_sum)} by step {agent.num_timesteps}: "
+                f"training stopped{where}. Try a smaller lr or reward_clip."
+            ) from None
 
     def checkpoint() -> None:
         agent.save(run.last, include_buffer=True)
@@ -127,9 +166,15 @@ def train(agent, total_steps: int, callback: Callable | None = None, run_dir=Non
     started = time.perf_counter() - agent.elapsed_seconds
     speed_mark = (time.perf_counter(), agent.num_timesteps)
     last_eval = run.evaluations[-1]["mean_return"] if run is not None and run.evaluations else float("nan")
-    bar = tqdm(total=total_steps, initial=agent.num_timesteps, disable=not progress_bar,
-               desc=f"{agent.env_id}", unit="step", dynamic_ncols=True,
-               mininterval=0.5 if sys.stderr.isatty() else 30.0)  # logs stay short off a terminal
+    bar = tqdm(
+        total=total_steps,
+        initial=agent.num_timesteps,
+        disable=not progress_bar,
+        desc=f"{agent.env_id}",
+        unit="step",
+        dynamic_ncols=True,
+        mininterval=0.5 if sys.stderr.isatty() else 30.0,
+    )  # logs stay short off a terminal
     try:
         while agent.num_timesteps < total_steps and not stop:
             if obs is None:
@@ -159,11 +204,16 @@ def train(agent, total_steps: int, callback: Callable | None = None, run_dir=Non
                 returns = agent.evaluate(config.eval_episodes)
                 agent.eval_seconds += time.perf_counter() - eval_start
                 agent.elapsed_seconds = time.perf_counter() - started
-                row = {"step": step, "wall_seconds": round(agent.elapsed_seconds, 3),
-                       "train_seconds": round(agent.elapsed_seconds - agent.eval_seconds, 3),
-                       "mean_return": float(returns.mean()), "std_return": float(returns.std()),
-                       "min_return": float(returns.min()), "max_return": float(returns.max()),
-                       "episodes": len(returns)}
+                row = {
+                    "step": step,
+                    "wall_seconds": round(agent.elapsed_seconds, 3),
+                    "train_seconds": round(agent.elapsed_seconds - agent.eval_seconds, 3),
+                    "mean_return": float(returns.mean()),
+                    "std_return": float(returns.std()),
+                    "min_return": float(returns.min()),
+                    "max_return": float(returns.max()),
+                    "episodes": len(returns),
+                }
                 last_eval = row["mean_return"]
                 if run is not None:
                     run.evaluations.append(row)
@@ -180,11 +230,23 @@ def train(agent, total_steps: int, callback: Callable | None = None, run_dir=Non
                 mean_loss = float(loss_sum) / loss_count if loss_count else float("nan")
                 agent.num_episodes += 1
                 agent.elapsed_seconds = now - started
-                row = {"step": step, "episode": agent.num_episodes, "return": episode_return,
-                       "length": episode_length, "epsilon": round(agent.epsilon, 5), "loss": mean_loss,
-                       "steps_per_second": round(sps, 2), "wall_seconds": round(agent.elapsed_seconds, 3)}
-                bar.set_postfix(eval=f"{last_eval:.1f}", eps=f"{agent.epsilon:.3f}",
-                                loss=f"{mean_loss:.3g}", sps=f"{sps:.0f}", refresh=False)
+                row = {
+                    "step": step,
+                    "episode": agent.num_episodes,
+                    "return": episode_return,
+                    "length": episode_length,
+                    "epsilon": round(agent.epsilon, 5),
+                    "loss": mean_loss,
+                    "steps_per_second": round(sps, 2),
+                    "wall_seconds": round(agent.elapsed_seconds, 3),
+                }
+                bar.set_postfix(
+                    eval=f"{last_eval:.1f}",
+                    eps=f"{agent.epsilon:.3f}",
+                    loss=f"{mean_loss:.3g}",
+                    sps=f"{sps:.0f}",
+                    refresh=False,
+                )
                 if writer is not None:
                     writer.add_scalar("train/episode_return", episode_return, step)
                     if loss_count:

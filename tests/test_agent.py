@@ -4,18 +4,29 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
+from toy_envs import (
+    DictObservations,
+    DiscreteActions,
+    ImageObservations,
+    MultiDiscreteActions,
+    TargetReach,
+    UnboundedActions,
+)
 
 from rbf_tutorial import RBFDQN, CheckpointError, Config, TrainingDiverged, preset
 from rbf_tutorial.agent import epsilon_at
 
-from toy_envs import (DictObservations, DiscreteActions, ImageObservations, MultiDiscreteActions,
-                      TargetReach, UnboundedActions)
-
 
 def toy_config(**changes):
     base = preset("Pendulum-v1", "rainbow", "quick")
-    fields = dict(task="TargetReach-v0", total_steps=200, eval_every=100, checkpoint_every=40,
-                  steps_per_episode=20, eval_episodes=3)
+    fields = dict(
+        task="TargetReach-v0",
+        total_steps=200,
+        eval_every=100,
+        checkpoint_every=40,
+        steps_per_episode=20,
+        eval_episodes=3,
+    )
     fields.update(changes)
     return dataclasses.replace(base, **fields)
 
@@ -25,12 +36,18 @@ def read_rows(path):
         return list(csv.DictReader(f))
 
 
-@pytest.mark.parametrize("variant", ["vanilla", "rainbow", "dist_double_dueling_per", "noisy", "nstep",
-                                     "dueling"])
+@pytest.mark.parametrize(
+    "variant", ["vanilla", "rainbow", "dist_double_dueling_per", "noisy", "nstep", "dueling"]
+)
 def test_learn_predict_save_load_round_trip(tmp_path, variant):
-    config = dataclasses.replace(toy_config(), **{k: v for k, v in preset(
-        "Pendulum-v1", variant, "quick").__dict__.items() if k in
-        ("double", "dueling", "per", "distributional", "noisy", "n_step")})
+    config = dataclasses.replace(
+        toy_config(),
+        **{
+            k: v
+            for k, v in preset("Pendulum-v1", variant, "quick").__dict__.items()
+            if k in ("double", "dueling", "per", "distributional", "noisy", "n_step")
+        },
+    )
     agent = RBFDQN(config, TargetReach(), seed=1).learn(120, progress_bar=False)
     assert agent.num_timesteps == 120 and agent.num_updates == 120 - 31 - (config.n_step - 1)
     obs = np.random.default_rng(0).uniform(-1, 1, size=(50, 2)).astype(np.float32)
@@ -57,8 +74,9 @@ def test_two_runs_with_one_seed_are_identical(tmp_path):
     assert [r["mean_return"] for r in curves[0]] == [r["mean_return"] for r in curves[1]]
     other = RBFDQN(toy_config(), TargetReach(), seed=4).learn(200, run_dir=tmp_path / "c", progress_bar=False)
     assert other is not None
-    assert [r["mean_return"] for r in read_rows(tmp_path / "c" / "evaluations.csv")] != \
-        [r["mean_return"] for r in curves[0]]
+    assert [r["mean_return"] for r in read_rows(tmp_path / "c" / "evaluations.csv")] != [
+        r["mean_return"] for r in curves[0]
+    ]
 
 
 def test_resume_after_a_kill_matches_an_uninterrupted_run(tmp_path):
@@ -71,21 +89,25 @@ def test_resume_after_a_kill_matches_an_uninterrupted_run(tmp_path):
         return True
 
     with pytest.raises(KeyboardInterrupt):
-        RBFDQN(config, TargetReach(), seed=5).learn(200, callback=kill, run_dir=tmp_path / "killed",
-                                                    progress_bar=False)
+        RBFDQN(config, TargetReach(), seed=5).learn(
+            200, callback=kill, run_dir=tmp_path / "killed", progress_bar=False
+        )
     killed = RBFDQN.read_checkpoint(tmp_path / "killed" / "checkpoints" / "last.pt")
     # checkpoint_every=40 with 20-step episodes: the last checkpoint was written at step 80
     assert killed["counters"]["timesteps"] == 80
     with pytest.raises(ValueError, match="--resume"):
         RBFDQN(config, TargetReach(), seed=5).learn(200, run_dir=tmp_path / "killed", progress_bar=False)
-    resumed = RBFDQN(config, TargetReach(), seed=5).learn(200, run_dir=tmp_path / "killed",
-                                                          progress_bar=False, resume=True)
+    resumed = RBFDQN(config, TargetReach(), seed=5).learn(
+        200, run_dir=tmp_path / "killed", progress_bar=False, resume=True
+    )
     assert resumed.num_timesteps == 200
     full = read_rows(tmp_path / "full" / "evaluations.csv")
     again = read_rows(tmp_path / "killed" / "evaluations.csv")
     assert [(r["step"], r["mean_return"]) for r in again] == [(r["step"], r["mean_return"]) for r in full]
     episodes = read_rows(tmp_path / "killed" / "episodes.csv")
-    assert [r["return"] for r in episodes] == [r["return"] for r in read_rows(tmp_path / "full" / "episodes.csv")]
+    assert [r["return"] for r in episodes] == [
+        r["return"] for r in read_rows(tmp_path / "full" / "episodes.csv")
+    ]
 
 
 def test_callback_returning_false_stops_training():
@@ -115,13 +137,19 @@ def test_noisy_and_dropout_differ_between_train_and_eval():
 def test_epsilon_schedule():
     assert epsilon_at(0, 200, 2.75) == 1.0
     assert epsilon_at(200, 200, 2.75) == 1.0
-    assert epsilon_at(200 * 2.75 ** 2.75, 200, 2.75) == pytest.approx(1 / 2.75)
+    assert epsilon_at(200 * 2.75**2.75, 200, 2.75) == pytest.approx(1 / 2.75)
 
 
-@pytest.mark.parametrize("env_cls,match", [
-    (DiscreteActions, "Discrete"), (MultiDiscreteActions, "Box action"), (UnboundedActions, "finite"),
-    (ImageObservations, "flat"), (DictObservations, "flat"),
-])
+@pytest.mark.parametrize(
+    "env_cls,match",
+    [
+        (DiscreteActions, "Discrete"),
+        (MultiDiscreteActions, "Box action"),
+        (UnboundedActions, "finite"),
+        (ImageObservations, "flat"),
+        (DictObservations, "flat"),
+    ],
+)
 def test_unsupported_spaces_are_named(env_cls, match):
     with pytest.raises(ValueError, match=match):
         RBFDQN(toy_config(), env_cls())
@@ -132,18 +160,21 @@ def test_discrete_gymnasium_task_is_refused():
         RBFDQN(toy_config(task="CartPole-v1"))
 
 
-@pytest.mark.parametrize("call,match", [
-    (lambda: preset("Nope-v0"), "no preset for task"),
-    (lambda: preset("Pendulum-v1", variant="magic"), "unknown variant"),
-    (lambda: preset("Pendulum-v1", scale="huge"), "unknown scale"),
-    (lambda: Config(lr=-1e-3), "lr"),
-    (lambda: Config(n_centroids=0), "n_centroids"),
-    (lambda: Config(batch_size=1000, buffer_size=100), "batch_size"),
-    (lambda: Config(gamma=1.5), "gamma"),
-    (lambda: Config(dueling_operator="min"), "dueling_operator"),
-    (lambda: RBFDQN(Config(task="NoSuchEnv-v9")), "cannot make environment"),
-    (lambda: RBFDQN(toy_config(), TargetReach(), device="tpu"), "device"),
-])
+@pytest.mark.parametrize(
+    "call,match",
+    [
+        (lambda: preset("Nope-v0"), "no preset for task"),
+        (lambda: preset("Pendulum-v1", variant="magic"), "unknown variant"),
+        (lambda: preset("Pendulum-v1", scale="huge"), "unknown scale"),
+        (lambda: Config(lr=-1e-3), "lr"),
+        (lambda: Config(n_centroids=0), "n_centroids"),
+        (lambda: Config(batch_size=1000, buffer_size=100), "batch_size"),
+        (lambda: Config(gamma=1.5), "gamma"),
+        (lambda: Config(dueling_operator="min"), "dueling_operator"),
+        (lambda: RBFDQN(Config(task="NoSuchEnv-v9")), "cannot make environment"),
+        (lambda: RBFDQN(toy_config(), TargetReach(), device="tpu"), "device"),
+    ],
+)
 def test_bad_input_raises_a_named_error(call, match):
     with pytest.raises(ValueError, match=match):
         call()

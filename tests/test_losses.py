@@ -56,19 +56,22 @@ def test_midpoints():
 def test_td_loss_against_formula():
     pred, target, w = torch.randn(8) * 3, torch.randn(8) * 3, torch.rand(8)
     u = (target - pred).double().numpy()
-    np.testing.assert_allclose(td_loss(pred, target, "mse").numpy(), u ** 2, rtol=1e-5)
-    huber = np.where(np.abs(u) <= 1, 0.5 * u ** 2, np.abs(u) - 0.5)
+    np.testing.assert_allclose(td_loss(pred, target, "mse").numpy(), u**2, rtol=1e-5)
+    huber = np.where(np.abs(u) <= 1, 0.5 * u**2, np.abs(u) - 0.5)
     np.testing.assert_allclose(td_loss(pred, target, "huber").numpy(), huber, rtol=1e-5)
     np.testing.assert_allclose(td_loss(pred, target, "huber", w).numpy(), huber * w.numpy(), rtol=1e-5)
 
 
-@pytest.mark.parametrize("call", [
-    lambda: quantile_huber_loss(torch.randn(4, 6), torch.randn(3, 6)),
-    lambda: quantile_huber_loss(torch.randn(4), torch.randn(4, 6)),
-    lambda: quantile_huber_loss(torch.randn(4, 6), torch.randn(4, 6), weights=torch.rand(3)),
-    lambda: td_loss(torch.randn(4), torch.randn(5)),
-    lambda: td_loss(torch.randn(4, 1), torch.randn(4, 1)),
-])
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda: quantile_huber_loss(torch.randn(4, 6), torch.randn(3, 6)),
+        lambda: quantile_huber_loss(torch.randn(4), torch.randn(4, 6)),
+        lambda: quantile_huber_loss(torch.randn(4, 6), torch.randn(4, 6), weights=torch.rand(3)),
+        lambda: td_loss(torch.randn(4), torch.randn(5)),
+        lambda: td_loss(torch.randn(4, 1), torch.randn(4, 1)),
+    ],
+)
 def test_shape_mismatch_raises_value_error_naming_shapes(call):
     with pytest.raises(ValueError, match=r"\[B"):
         call()

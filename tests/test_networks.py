@@ -4,7 +4,13 @@ import torch
 import torch.nn.functional as F
 
 from rbf_tutorial.config import Config
-from rbf_tutorial.networks import CentroidLocations, CentroidValues, FastDropout, NoisyLinear, RBFQNetwork
+from rbf_tutorial.networks import (
+    CentroidLocations,
+    CentroidValues,
+    FastDropout,
+    NoisyLinear,
+    RBFQNetwork,
+)
 
 LOW, HIGH = np.array([-3.0, 0.0, 10.0]), np.array([-1.0, 5.0, 10.5])
 
@@ -100,8 +106,9 @@ def test_noisy_value_module_has_layer_norm_and_noisy_layers():
 @pytest.mark.parametrize("n_quantiles", [None, 3])
 @pytest.mark.parametrize("operator", ["max", "mean"])
 def test_dueling_advantage_is_zero_by_construction(n_quantiles, operator):
-    module = CentroidValues(4, 6, hidden=(16,), n_quantiles=n_quantiles, dueling=True,
-                            dueling_operator=operator)
+    module = CentroidValues(
+        4, 6, hidden=(16,), n_quantiles=n_quantiles, dueling=True, dueling_operator=operator
+    )
     obs = torch.randn(5, 4)
     v = module(obs)
     base = module.base_head(module.base_trunk(obs))
@@ -121,32 +128,40 @@ def test_dueling_base_offset_is_base_plus_offsets():
     torch.testing.assert_close(module(obs), base + offsets)
 
 
-@pytest.mark.parametrize("dueling,operator", [(False, "max"), (True, "max"), (True, "mean"),
-                                              (True, "base_offset")])
+@pytest.mark.parametrize(
+    "dueling,operator", [(False, "max"), (True, "max"), (True, "mean"), (True, "base_offset")]
+)
 @pytest.mark.parametrize("noisy", [False, True])
 def test_folded_mean_head_equals_mean_of_quantiles(dueling, operator, noisy):
-    module = CentroidValues(4, 7, hidden=(16,), n_quantiles=5, dueling=dueling,
-                            dueling_operator=operator, noisy=noisy)
+    module = CentroidValues(
+        4, 7, hidden=(16,), n_quantiles=5, dueling=dueling, dueling_operator=operator, noisy=noisy
+    )
     module.train()
     obs = torch.randn(6, 4)
     torch.testing.assert_close(module.mean_values(obs), module(obs).mean(-1), rtol=1e-5, atol=1e-5)
 
 
 def test_q_network_values_at_actions_match_kernel_by_hand():
-    config = Config(n_centroids=5, value_hidden=(16,), location_hidden=(16,), beta=2.0,
-                    distributional=True, n_quantiles=4)
+    config = Config(
+        n_centroids=5, value_hidden=(16,), location_hidden=(16,), beta=2.0, distributional=True, n_quantiles=4
+    )
     net = RBFQNetwork(3, np.array([-2.0]), np.array([1.0]), config).eval()
     obs, actions = torch.randn(2, 3), torch.rand(2, 4, 1) * 3 - 2
     centroids, values = net.locations(obs), net.values(obs)
     dist = (actions.unsqueeze(2) - centroids.unsqueeze(1)).pow(2).sum(-1).add(1e-7).sqrt()
     w = torch.softmax(-2.0 * dist, -1)
-    torch.testing.assert_close(net.q(obs, actions), torch.einsum("bmn,bnq->bmq", w, values),
-                               rtol=1e-4, atol=1e-5)
+    torch.testing.assert_close(
+        net.q(obs, actions), torch.einsum("bmn,bnq->bmq", w, values), rtol=1e-4, atol=1e-5
+    )
     action, q, _ = net.greedy(obs)
     assert ((action >= -2) & (action <= 1)).all()
-    at_centroids = torch.einsum("bmn,bn->bm", torch.softmax(-2.0 * (
-        (centroids.unsqueeze(2) - centroids.unsqueeze(1)).pow(2).sum(-1).add(1e-7).sqrt()), -1),
-        values.mean(-1))
+    at_centroids = torch.einsum(
+        "bmn,bn->bm",
+        torch.softmax(
+            -2.0 * ((centroids.unsqueeze(2) - centroids.unsqueeze(1)).pow(2).sum(-1).add(1e-7).sqrt()), -1
+        ),
+        values.mean(-1),
+    )
     torch.testing.assert_close(q, at_centroids.max(1).values, rtol=1e-4, atol=1e-5)
 
 
@@ -160,8 +175,12 @@ def test_parameter_groups_split_value_and_location():
 
 
 def test_wrong_observation_shape_raises_value_error_naming_the_shape():
-    net = RBFQNetwork(3, np.array([-1.0]), np.array([1.0]), Config(value_hidden=(8,), location_hidden=(8,),
-                                                                  distributional=True, n_quantiles=4))
+    net = RBFQNetwork(
+        3,
+        np.array([-1.0]),
+        np.array([1.0]),
+        Config(value_hidden=(8,), location_hidden=(8,), distributional=True, n_quantiles=4),
+    )
     for bad in (torch.randn(4, 5), torch.randn(3)):
         for call in (net.locations, net.values, net.values.mean_values, net.greedy):
             with pytest.raises(ValueError, match=r"\[B, obs_dim=3\]"):

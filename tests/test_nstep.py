@@ -21,7 +21,7 @@ def brute(episode, n, gamma):
             if t + m >= T:
                 break
             r, te, tr = episode[t + m]
-            total += gamma ** m * r
+            total += gamma**m * r
             k += 1
             if te or tr:
                 term = te
@@ -46,7 +46,8 @@ def test_truncation_bootstraps_with_the_steps_summed():
     ep = [(1.0, False, False), (1.0, False, False), (1.0, False, True)]
     out, _ = run(ep, 5, 0.9)
     assert [(x.reward, x.terminated, x.steps, int(x.next_obs[0])) for x in out] == pytest.approx(
-        [(1 + 0.9 + 0.81, False, 3, 3), (1.9, False, 2, 3), (1.0, False, 1, 3)])
+        [(1 + 0.9 + 0.81, False, 3, 3), (1.9, False, 2, 3), (1.0, False, 1, 3)]
+    )
 
 
 def test_short_tail_and_long_episode_against_brute_force():

@@ -34,7 +34,7 @@ def test_weights_match_brute_force_and_sum_to_one():
 
 def _direct_q64(centroids, values, actions, beta):
     diff = actions.unsqueeze(2) - centroids.unsqueeze(1)  # [B, M, N, A] in float64
-    dist = torch.sqrt((diff ** 2).sum(-1) + DISTANCE_EPS)
+    dist = torch.sqrt((diff**2).sum(-1) + DISTANCE_EPS)
     w = torch.softmax(-beta * dist, -1)
     return (w * values.unsqueeze(1)).sum(-1)
 
@@ -107,13 +107,16 @@ def test_greedy_gap_to_dense_grid_shrinks_with_beta():
     assert gaps[-1] < 1e-7, gaps
 
 
-@pytest.mark.parametrize("call", [
-    lambda: rbf_weights(torch.randn(2, 5, 3), torch.randn(2, 4, 2), 1.0),
-    lambda: rbf_weights(torch.randn(2, 5, 3), torch.randn(3, 4, 3), 1.0),
-    lambda: rbf_weights(torch.randn(5, 3), torch.randn(2, 4, 3), 1.0),
-    lambda: rbf_q(torch.randn(2, 5, 3), torch.randn(2, 4), torch.randn(2, 1, 3), 1.0),
-    lambda: q_at_centroids(torch.randn(2, 5, 3), torch.randn(2, 5, 7), 1.0),
-])
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda: rbf_weights(torch.randn(2, 5, 3), torch.randn(2, 4, 2), 1.0),
+        lambda: rbf_weights(torch.randn(2, 5, 3), torch.randn(3, 4, 3), 1.0),
+        lambda: rbf_weights(torch.randn(5, 3), torch.randn(2, 4, 3), 1.0),
+        lambda: rbf_q(torch.randn(2, 5, 3), torch.randn(2, 4), torch.randn(2, 1, 3), 1.0),
+        lambda: q_at_centroids(torch.randn(2, 5, 3), torch.randn(2, 5, 7), 1.0),
+    ],
+)
 def test_shape_mismatch_raises_value_error_naming_shapes(call):
     with pytest.raises(ValueError, match=r"\[B|\[batch"):
         call()

@@ -11,8 +11,9 @@ from rbf_tutorial.targets import bootstrap_target
 
 
 def kernel_row(centroids, action, beta):
-    logits = [-beta * math.sqrt(sum((a - c) ** 2 for a, c in zip(action, ci)) + DISTANCE_EPS)
-              for ci in centroids]
+    logits = [
+        -beta * math.sqrt(sum((a - c) ** 2 for a, c in zip(action, ci)) + DISTANCE_EPS) for ci in centroids
+    ]
     top = max(logits)
     e = [math.exp(x - top) for x in logits]
     return [x / sum(e) for x in e]
@@ -42,8 +43,14 @@ def brute_target(online, target, next_obs, rewards, discounts, double):
 @pytest.mark.parametrize("distributional", [False, True])
 @pytest.mark.parametrize("double", [False, True])
 def test_bootstrap_target_matches_per_sample_loops(distributional, double):
-    config = Config(n_centroids=6, value_hidden=(16,), location_hidden=(16,), beta=1.5,
-                    distributional=distributional, n_quantiles=5)
+    config = Config(
+        n_centroids=6,
+        value_hidden=(16,),
+        location_hidden=(16,),
+        beta=1.5,
+        distributional=distributional,
+        n_quantiles=5,
+    )
     online = RBFQNetwork(3, np.array([-1.0, 0.0]), np.array([2.0, 1.0]), config).eval()
     target = RBFQNetwork(3, np.array([-1.0, 0.0]), np.array([2.0, 1.0]), config).eval()
     next_obs = torch.randn(8, 3)
