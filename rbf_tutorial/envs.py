@@ -18,8 +18,6 @@ TASKS = (
 
 
 def _make(task: str, **kwargs) -> gym.Env:
-    if task == "LunarLanderContinuous-v3":  # the continuous lander is LunarLander-v3 with a flag
-        return gym.make("LunarLander-v3", continuous=True, **kwargs)
     try:
         return gym.make(task, **kwargs)
     except gym.error.Error as error:  # unknown id, missing dependency, bad version

@@ -40,8 +40,11 @@ def make_render_env(
 ) -> gym.Env:
     """An `rgb_array` environment for rollouts (MuJoCo tasks at width x height, shadows off)."""
     size = dict(env_kwargs)
-    spec = gym.spec("LunarLander-v3" if task == "LunarLanderContinuous-v3" else task)
-    if "mujoco" in str(spec.entry_point):
+    try:
+        entry_point = str(gym.spec(task).entry_point)
+    except gym.error.Error:
+        entry_point = ""  # unknown ids get make_env's error below
+    if "mujoco" in entry_point:
         size.update(width=width, height=height)
     try:
         env = make_env(task, render_mode="rgb_array", **size)

@@ -37,7 +37,7 @@ def test_train_evaluate_render_every_task_at_quick_scale(task, tmp_path, capsys)
     capsys.readouterr()
     assert main(["evaluate", str(run / "checkpoints" / "final.pt"), "--episodes", "2"]) == 0
     result = json.loads(capsys.readouterr().out)
-    assert result["task"] in (task, "LunarLander-v3") and result["episodes"] == 2
+    assert result["task"] == task and result["episodes"] == 2
     assert (
         main(
             [
