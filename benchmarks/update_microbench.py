@@ -82,7 +82,7 @@ def main() -> None:
     )
     rows = []
     header = (
-        f"{'task':<16}{'scale':<7}{'variant':<16}{'ms/update':>10}{'GFLOP':>9}{'floor ms':>10}{'ratio':>7}"
+        f"{'task':<16}{'scale':<7}{'variant':<16}{'ms/update':>10}{'GFLOP':>9}{'floor ms':>10}{'ratio':>8}"
     )
     print(header)
     for task in args.tasks:
@@ -109,7 +109,7 @@ def main() -> None:
                 rows.append(row)
                 print(
                     f"{task:<16}{scale:<7}{variant:<16}{row['ms_per_update']:>10.2f}"
-                    f"{row['gflop_per_update']:>9.3f}{row['floor_ms']:>10.2f}{row['ratio_to_floor']:>7.2f}",
+                    f"{row['gflop_per_update']:>9.3f}{row['floor_ms']:>10.2f}{row['ratio_to_floor']:>8.2f}",
                     flush=True,
                 )
                 agent.env.close()

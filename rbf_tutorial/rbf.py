@@ -12,6 +12,8 @@ import torch
 from torch import Tensor
 
 DISTANCE_EPS = 1e-7
+NO_GRAD_BLOCK_ELEMENTS = 1 << 19
+"""Kernel entries per block when Q is evaluated without autograd (2 MB of float32: cache-sized)."""
 
 
 def _check(name: str, tensor: Tensor, ndim: int, expected: str) -> None:
@@ -78,11 +80,23 @@ def rbf_q(centroids: Tensor, values: Tensor, actions: Tensor, beta: float) -> Te
     if _needs_grad(centroids, values, actions):
         out = torch.bmm(rbf_weights(centroids, actions, beta), mixed)
     else:
-        # The softmax unnormalised, in place, then one division: fewer passes over [B, M, N].
-        logits = rbf_distances(centroids, actions).mul_(-beta)
-        kernel = logits.sub_(logits.amax(-1, keepdim=True)).exp_()
-        out = torch.bmm(kernel, mixed).div_(kernel.sum(-1, keepdim=True))
+        # Without autograd the [B, M, N] kernel is built in blocks of states that stay in cache:
+        # its elementwise passes are memory-bound once B * M * N is large (N = 500: 256 MB a pass).
+        rows = max(1, NO_GRAD_BLOCK_ELEMENTS // (actions.shape[1] * centroids.shape[1]))
+        out = torch.cat(
+            [
+                _mix_no_grad(centroids[i : i + rows], mixed[i : i + rows], actions[i : i + rows], beta)
+                for i in range(0, centroids.shape[0], rows)
+            ]
+        )
     return out.squeeze(-1) if values.ndim == 2 else out
+
+
+def _mix_no_grad(centroids: Tensor, values: Tensor, actions: Tensor, beta: float) -> Tensor:
+    # The softmax unnormalised, in place, then one division: fewer passes over [B, M, N].
+    logits = rbf_distances(centroids, actions).mul_(-beta)
+    kernel = logits.sub_(logits.amax(-1, keepdim=True)).exp_()
+    return torch.bmm(kernel, values).div_(kernel.sum(-1, keepdim=True))
 
 
 def q_at_centroids(centroids: Tensor, values: Tensor, beta: float) -> Tensor:

@@ -132,3 +132,15 @@ def test_in_place_no_grad_path_equals_autograd_path():
     assert slow.requires_grad and not fast.requires_grad
     torch.testing.assert_close(fast, slow.detach(), rtol=1e-5, atol=1e-6)
     torch.testing.assert_close(fast_w, slow_w.detach(), rtol=1e-5, atol=1e-6)
+
+
+def test_blocked_no_grad_kernel_equals_one_block(monkeypatch):
+    import rbf_tutorial.rbf as rbf
+
+    c, v, a = torch.randn(37, 40, 3), torch.randn(37, 40, 5), torch.randn(37, 40, 3)
+    with torch.no_grad():
+        whole = rbf.rbf_q(c, v, a, 0.7)
+        monkeypatch.setattr(rbf, "NO_GRAD_BLOCK_ELEMENTS", 40 * 40 * 4)  # blocks of 4 states, a ragged tail
+        blocked = rbf.rbf_q(c, v, a, 0.7)
+    torch.testing.assert_close(blocked, whole)
+    torch.testing.assert_close(whole, rbf_q(c.requires_grad_(), v, a, 0.7).detach(), rtol=1e-5, atol=1e-6)
