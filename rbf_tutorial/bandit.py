@@ -157,10 +157,7 @@ def learned_mean(net: RBFQNetwork, grid: int = 41) -> tuple[np.ndarray, np.ndarr
 
 def run(scale: str, out: Path, seed: int = 0, kappa: float | None = None) -> dict:
     """Train the distributional and the scalar head; write quantiles, grids, figures and a summary."""
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure  # no pyplot: leaves a notebook's inline backend alone
 
     if scale not in BANDIT_SCALES:
         raise ValueError(f"unknown scale {scale!r}; expected one of {tuple(BANDIT_SCALES)}")
@@ -212,17 +209,19 @@ def run(scale: str, out: Path, seed: int = 0, kappa: float | None = None) -> dic
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
 
     quantiles = np.loadtxt(out / "quantiles.csv", delimiter=",", skiprows=1).T
-    fig = plot_quantile_histograms(quantiles)
+    fig = plot_quantile_histograms(quantiles, fig=Figure(figsize=(12, 3.2)))
     fig.savefig(out / "figure3_quantile_histograms.png", dpi=110)
-    plt.close(fig)
     return summary
 
 
-def plot_quantile_histograms(quantiles: np.ndarray, title_suffix: str = ""):
-    """Figure 3: histograms of learned quantiles at the probe points, with the true modes marked."""
-    import matplotlib.pyplot as plt
+def plot_quantile_histograms(quantiles: np.ndarray, title_suffix: str = "", fig=None):
+    """Figure 3: histograms of learned quantiles at the probe points, with the true modes marked.
+    quantiles [3, Q]; fig: a matplotlib Figure to draw on (default: a new pyplot figure)."""
+    if fig is None:
+        import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(PROBE_POINTS), figsize=(12, 3.2), sharey=True)
+        fig = plt.figure(figsize=(12, 3.2))
+    axes = fig.subplots(1, len(PROBE_POINTS), sharey=True)
     for ax, (x, y), q in zip(axes, PROBE_POINTS, quantiles):
         ax.hist(q, bins=40, range=(-0.5, 2.5), color="tab:blue", alpha=0.8)
         for mode in reward_components(x, y):

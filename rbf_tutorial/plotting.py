@@ -26,9 +26,9 @@ def plot_learning_curves(
     runs: dict[str, list[str | os.PathLike]], title: str = "", ax=None, threshold: float | None = None
 ):
     """runs: label -> run directories (one per seed). Returns the matplotlib Axes."""
-    import matplotlib.pyplot as plt
-
     if ax is None:
+        import matplotlib.pyplot as plt
+
         _, ax = plt.subplots(figsize=(6, 4))
     for label, dirs in runs.items():
         curves = [load_evaluations(d) for d in dirs]
@@ -51,14 +51,11 @@ def plot_learning_curves(
 
 def save_learning_curve(run_dir: str | os.PathLike, path: str | os.PathLike, title: str = "") -> Path:
     """One run's evaluations.csv as a PNG."""
-    import matplotlib
+    from matplotlib.figure import Figure  # no pyplot: leaves a notebook's inline backend alone
 
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    ax = plot_learning_curves({"greedy evaluation": [run_dir]}, title=title)
+    fig = Figure(figsize=(6, 4))
+    plot_learning_curves({"greedy evaluation": [run_dir]}, title=title, ax=fig.subplots())
+    fig.tight_layout()
     path = Path(path)
-    ax.figure.tight_layout()
-    ax.figure.savefig(path, dpi=120)
-    plt.close(ax.figure)
+    fig.savefig(path, dpi=120)
     return path

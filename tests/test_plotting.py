@@ -1,0 +1,23 @@
+import matplotlib
+import numpy as np
+
+from rbf_tutorial.plotting import mean_and_ci, save_learning_curve
+from rbf_tutorial.trainer import EVAL_FIELDS, write_csv
+
+
+def test_mean_and_ci_against_the_formula():
+    a = np.array([[1, 1.0], [2, 3.0], [3, 5.0]])
+    b = np.array([[1, 3.0], [2, 5.0]])  # shorter: the common steps are kept
+    steps, mean, half = mean_and_ci([a, b])
+    np.testing.assert_array_equal(steps, [1, 2])
+    np.testing.assert_allclose(mean, [2.0, 4.0])
+    np.testing.assert_allclose(half, 1.96 * np.std([1.0, 3.0], ddof=1) / np.sqrt(2))
+
+
+def test_learning_curve_png_leaves_the_backend_alone(tmp_path):
+    rows = [dict.fromkeys(EVAL_FIELDS, 0) | {"step": s, "mean_return": -1000 + s} for s in (100, 200, 300)]
+    write_csv(tmp_path / "evaluations.csv", EVAL_FIELDS, rows)
+    backend = matplotlib.get_backend()
+    path = save_learning_curve(tmp_path, tmp_path / "curve.png", title="t")
+    assert matplotlib.get_backend() == backend
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
