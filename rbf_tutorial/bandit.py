@@ -107,10 +107,11 @@ def make_network(settings: BanditSettings, distributional: bool) -> RBFQNetwork:
 
 
 def train(
-    settings: BanditSettings, distributional: bool = True, seed: int = 0, log_every: int = 500
+    settings: BanditSettings, distributional: bool = True, seed: int = 0, log_every: int | None = None
 ) -> tuple[RBFQNetwork, list[tuple[int, float]]]:
     """Regress the RBF head on a fixed dataset of uniformly random actions and sampled rewards
     (gamma = 0: the target is the reward). Returns the network and (update, mean loss) pairs."""
+    log_every = log_every or max(1, min(500, settings.updates // 10))
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     actions = rng.uniform(LOW, HIGH, size=(settings.n_samples, 2))
