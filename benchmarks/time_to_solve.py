@@ -92,6 +92,7 @@ def main() -> None:
     parser.add_argument("--variant", default="rainbow")
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
     parser.add_argument("--max-steps", type=int, default=20_000)
+    parser.add_argument("--agents", nargs="+", default=["ours", "sac"], choices=["ours", "sac"])
     parser.add_argument("--out", default="data/benchmarks/time_to_solve.csv")
     args = parser.parse_args()
     rows = []
@@ -100,10 +101,11 @@ def main() -> None:
         f"every {EVERY} steps"
     )
     for seed in args.seeds:
-        for name, fn in (
-            (f"RBF-DQN {args.variant} (cpu)", lambda: ours(args.variant, seed, args.max_steps)),
-            ("SB3 SAC (defaults)", lambda: sac(seed, args.max_steps)),
-        ):
+        candidates = {
+            "ours": (f"RBF-DQN {args.variant} (cpu)", lambda: ours(args.variant, seed, args.max_steps)),
+            "sac": ("SB3 SAC (defaults)", lambda: sac(seed, args.max_steps)),
+        }
+        for name, fn in (candidates[agent] for agent in args.agents):
             step, seconds = fn()
             rows.append(
                 {"agent": name, "seed": seed, "steps_to_solve": step, "seconds_to_solve": round(seconds, 1)}

@@ -103,8 +103,6 @@ class RBFDQN:
         self.eval_seconds = 0.0  # the part of it spent in evaluations
         self._online_params = list(self.online.parameters())
         self._target_params = list(self.target.parameters())
-        self._low_t = torch.as_tensor(self.action_low, device=self.device)
-        self._high_t = torch.as_tensor(self.action_high, device=self.device)
 
     # ------------------------------------------------------------------ acting
     def _modes(self, locations_train: bool, values_train: bool) -> None:
@@ -142,8 +140,7 @@ class RBFDQN:
         config = self.config
         self._modes(False, config.noisy)
         if config.exploration == "epsilon":
-            eps = epsilon_at(self.num_timesteps, config.steps_per_episode, config.epsilon_exponent)
-            if self.rng.random() < eps:
+            if self.rng.random() < self.epsilon:
                 return self.rng.uniform(self.action_low, self.action_high).astype(np.float32)
             return self._greedy(obs[None])[0]
         noise = (
