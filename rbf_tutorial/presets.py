@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 from .config import Config
 
 SCALES = ("paper", "cpu", "quick")
@@ -186,8 +184,3 @@ def preset(task: str = "Pendulum-v1", variant: str = "rainbow", scale: str = "cp
         values["total_steps"] = QUICK_STEPS
         values["eval_every"] = QUICK_STEPS // 2
     return Config(task=task, **values, extra=extra)
-
-
-def replace(config: Config, **changes) -> Config:
-    """dataclasses.replace, re-validated (a convenience for notebooks)."""
-    return dataclasses.replace(config, **changes)
