@@ -20,7 +20,7 @@ from update_microbench import fill, time_updates
 import rbf_tutorial.rbf as rbf
 from rbf_tutorial import RBFDQN, preset
 from rbf_tutorial.networks import FastDropout
-from rbf_tutorial.trainer import write_csv
+from rbf_tutorial.run_dir import write_csv
 
 
 def set_blocking(agent: RBFDQN, on: bool) -> None:

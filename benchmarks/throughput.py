@@ -18,7 +18,7 @@ from pathlib import Path
 import torch
 
 from rbf_tutorial import RBFDQN, make_env, preset
-from rbf_tutorial.trainer import write_csv
+from rbf_tutorial.run_dir import write_csv
 
 
 def ours(task: str, variant: str, steps: int, warmup: int) -> float:

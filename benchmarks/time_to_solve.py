@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 from rbf_tutorial import RBFDQN, make_env, preset
-from rbf_tutorial.trainer import write_csv
+from rbf_tutorial.run_dir import write_csv
 
 TASK, THRESHOLD, EVERY, EPISODES = "Pendulum-v1", -200.0, 1000, 50
 

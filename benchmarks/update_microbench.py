@@ -21,7 +21,7 @@ import torch
 
 from rbf_tutorial import RBFDQN, preset
 from rbf_tutorial.flops import matmul_rate, update_flops
-from rbf_tutorial.trainer import write_csv
+from rbf_tutorial.run_dir import write_csv
 
 VARIANTS = ["vanilla", "double", "per", "dueling", "distributional", "noisy", "nstep", "rainbow"]
 

@@ -27,10 +27,20 @@ def _point_mediapy_at_ffmpeg() -> None:
 
 _point_mediapy_at_ffmpeg()
 
-from .agent import RBFDQN, CheckpointError, TrainingDiverged
-from .config import Config
+from .agent import Agent
+from .config import SCALES, Config
 from .envs import TASKS, make_env
-from .presets import SCALES, VARIANTS, preset
+from .errors import (
+    CheckpointError,
+    ConfigError,
+    RBFTutorialError,
+    ReplayBufferError,
+    RunDirectoryError,
+    TrainingDiverged,
+)
+from .presets import preset
+from .rbfdqn import RBFDQN
+from .variants import VARIANTS
 
 __all__ = [
     "QUICK",
@@ -38,8 +48,13 @@ __all__ = [
     "SCALES",
     "TASKS",
     "VARIANTS",
+    "Agent",
     "CheckpointError",
     "Config",
+    "ConfigError",
+    "RBFTutorialError",
+    "ReplayBufferError",
+    "RunDirectoryError",
     "TrainingDiverged",
     "make_env",
     "preset",

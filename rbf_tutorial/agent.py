@@ -1,34 +1,46 @@
-"""The RBF-DQN agent: every Rainbow component as a switch of one Config (SPEC §2, §3)."""
+"""The RBF-DQN agent: acting, one update, evaluation and its own state (DESIGN.md §2 to §4).
+
+Every Rainbow component is a switch of one Config. The agent knows nothing of training loops, log
+files or progress bars: `trainer.train` drives it through the public methods below, and
+`rbf_tutorial.RBFDQN` adds `learn` on top. One environment step, as the trainer takes it:
+
+    obs, _ = env.reset(seed=agent.begin_episode())
+    action = agent.act(obs)                                   # the behaviour policy
+    next_obs, reward, terminated, truncated, _ = env.step(action)
+    agent.observe(obs, action, reward, next_obs, terminated, truncated)
+    if agent.ready_to_update:
+        loss = agent.update()                                 # one gradient step on a batch
+"""
 
 from __future__ import annotations
 
 import copy
 import os
-from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import torch
 
+from .checkpoint import (
+    CHECKPOINT_FORMAT,
+    buffer_path,
+    read_buffer,
+    read_checkpoint,
+    write_buffer,
+    write_checkpoint,
+)
 from .config import Config
-from .envs import make_env
+from .envs import env_factory, env_identity, make_env
+from .errors import CheckpointError, ConfigError, ReplayBufferError, TrainingDiverged
 from .losses import quantile_huber_loss, td_loss
 from .networks import RBFQNetwork
 from .nstep import NStepAccumulator
-from .prioritized import PrioritizedReplay, annealed_beta
+from .prioritized import PrioritizedReplay
 from .replay import ReplayBuffer
+from .schedules import annealed_beta, epsilon_at
 from .targets import bootstrap_target
-
-CHECKPOINT_FORMAT = 1
-
-
-class CheckpointError(ValueError):
-    """A checkpoint that is missing, corrupt, truncated or made for another setup."""
-
-
-class TrainingDiverged(RuntimeError):
-    """The loss became NaN or infinite: training stopped, the last good checkpoint is kept."""
 
 
 def resolve_device(device: str | torch.device = "auto") -> torch.device:
@@ -38,46 +50,34 @@ def resolve_device(device: str | torch.device = "auto") -> torch.device:
     try:
         resolved = torch.device(device)
     except (RuntimeError, TypeError) as error:
-        raise ValueError(f"unknown device {device!r}: expected 'auto', 'cpu' or 'cuda[:N]'") from error
+        raise ConfigError(f"unknown device {device!r}: expected 'auto', 'cpu' or 'cuda[:N]'") from error
     if resolved.type == "cuda" and not torch.cuda.is_available():
-        raise ValueError(f"device {device!r} asked for CUDA but none is available; use 'auto' or 'cpu'")
+        raise ConfigError(f"device {device!r} asked for CUDA but none is available; use 'auto' or 'cpu'")
     return resolved
 
 
-def epsilon_at(step: int, steps_per_episode: int, exponent: float) -> float:
-    """SPEC §3: eps = min(1, (step / spe) ** (-1 / exponent))."""
-    if step <= 0:
-        return 1.0
-    return min(1.0, (step / steps_per_episode) ** (-1.0 / exponent))
+class Agent:
+    """Rainbow RBF-DQN without a training loop: `act`, `observe`, `update`, `predict`, `evaluate`,
+    `save`, `load`.
 
-
-class RBFDQN:
-    """Rainbow RBF-DQN. `RBFDQN(config, env)`, then `learn`, `predict`, `evaluate`, `save`, `load`.
-
-    env: a Gymnasium environment or an id (default: config.task); its action space must be a
-    finite Box and its observation space a flat Box.
+    config: every hyperparameter (a Config, e.g. from `preset`).
+    env: a Gymnasium environment or an id (default config.task); its action space must be a finite
+    Box and its observation space a flat Box.
+    seed: seeds torch, the agent's numpy generator (exploration, replay sampling, episode seeds) and
+    the evaluation environments.
     """
 
     def __init__(
         self, config: Config, env: gym.Env | str | None = None, seed: int | None = None, device: str = "auto"
     ):
         if not isinstance(config, Config):
-            raise ValueError(f"config must be a rbf_tutorial.Config, got {type(config).__name__}")
+            raise ConfigError(f"config must be a rbf_tutorial.Config, got {type(config).__name__}")
         config.validate()
         self.config, self.seed = config, seed
         self.device = resolve_device(device)
         self.env = make_env(config.task if env is None else env)
-        if self.env.spec is None:  # an unregistered env: evaluation runs on copies of it
-            self._env_template = copy.deepcopy(self.env)
-        if isinstance(env, str) or env is None:  # keep the id as given: make_env knows its aliases
-            self.env_id, self.env_kwargs = config.task if env is None else env, {}
-        else:
-            self.env_id = self.env.spec.id if self.env.spec is not None else config.task
-            self.env_kwargs = {
-                k: v
-                for k, v in (self.env.spec.kwargs if self.env.spec else {}).items()
-                if isinstance(v, (bool, int, float, str))
-            }
+        self.env_id, self.env_kwargs = env_identity(self.env, env, config.task)
+        self._make_env_copy = env_factory(self.env, self.env_id, self.env_kwargs)
         self.obs_dim = int(self.env.observation_space.shape[0])
         self.action_low = self.env.action_space.low.astype(np.float32)
         self.action_high = self.env.action_space.high.astype(np.float32)
@@ -90,17 +90,19 @@ class RBFDQN:
         self.target = copy.deepcopy(self.online)
         self.target.requires_grad_(False)
         self.optimizer = torch.optim.Adam(
-            self.online.parameter_groups(config.lr, config.lr_location), fused=True
-        )  # one fused kernel over all parameters
-        buffer_cls = PrioritizedReplay if config.per else ReplayBuffer
-        kwargs = dict(alpha=config.per_alpha, eps=config.per_eps) if config.per else {}
-        self.buffer = buffer_cls(config.buffer_size, self.obs_dim, self.action_dim, self.rng, **kwargs)
+            self.online.parameter_groups(config.lr, config.lr_location),
+            **(dict(fused=True) if config.fused_adam else dict(foreach=False)),
+        )
+        if config.per:
+            self.buffer = PrioritizedReplay(
+                config.buffer_size, self.obs_dim, self.action_dim, self.rng, config.per_alpha, config.per_eps
+            )
+        else:
+            self.buffer = ReplayBuffer(config.buffer_size, self.obs_dim, self.action_dim, self.rng)
         self.nstep = NStepAccumulator(config.n_step, config.gamma)
-        self.num_timesteps = 0
+        self.num_timesteps = 0  # environment steps observed
         self.num_updates = 0
-        self.num_episodes = 0
-        self.elapsed_seconds = 0.0  # training wall-clock, carried across resumes
-        self.eval_seconds = 0.0  # the part of it spent in evaluations
+        self.num_episodes = 0  # episodes ended (terminated or truncated)
         self._online_params = list(self.online.parameters())
         self._target_params = list(self.target.parameters())
 
@@ -111,58 +113,79 @@ class RBFDQN:
         self.online.values.train(values_train)
 
     def _greedy(self, obs: np.ndarray) -> np.ndarray:
-        """obs [B, obs_dim] -> greedy actions [B, A] as numpy."""
+        """obs [B, obs_dim] -> greedy actions [B, A] as numpy, in the current train/eval modes."""
         with torch.inference_mode():
             obs_t = torch.as_tensor(obs, dtype=torch.float32, device=self.device)
             action, _, _ = self.online.greedy(obs_t)
         return action.cpu().numpy()
 
-    def predict(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
-        """Action(s) inside the bounds for obs [obs_dim] or [B, obs_dim].
+    @property
+    def epsilon(self) -> float:
+        """The exploration rate at the current step (0 with Gaussian exploration)."""
+        if self.config.exploration != "epsilon":
+            return 0.0
+        return epsilon_at(self.num_timesteps, self.config.steps_per_episode, self.config.epsilon_exponent)
 
-        deterministic: the greedy centroid with mean weights; otherwise the training behaviour
-        (noisy weights and the exploration schedule at the current step).
+    def act(self, obs: np.ndarray, explore: bool = True) -> np.ndarray:
+        """One action [A] for one observation [obs_dim].
+
+        explore=True is the behaviour policy of training (DESIGN.md §4): noisy weights when
+        config.noisy, then epsilon-greedy (a uniform action with probability `epsilon`) or Gaussian
+        noise clipped to the bounds. explore=False: the greedy centroid with the mean weights.
         """
-        obs = np.asarray(obs, dtype=np.float32)
-        single = obs.ndim == 1
-        if obs.ndim not in (1, 2) or obs.shape[-1] != self.obs_dim:
-            raise ValueError(f"obs must have shape [{self.obs_dim}] or [B, {self.obs_dim}], got {obs.shape}")
-        batch = obs[None] if single else obs
-        if deterministic:
-            self._modes(False, False)
-            actions = self._greedy(batch)
-        else:
-            actions = np.stack([self._explore(o) for o in batch])
-        return actions[0] if single else actions
-
-    def _explore(self, obs: np.ndarray) -> np.ndarray:
-        """The behaviour policy for one observation (SPEC §3)."""
         config = self.config
+        if not explore:
+            self._modes(False, False)
+            return self._greedy(obs[None])[0]
         self._modes(False, config.noisy)
         if config.exploration == "epsilon":
             if self.rng.random() < self.epsilon:
                 return self.rng.uniform(self.action_low, self.action_high).astype(np.float32)
             return self._greedy(obs[None])[0]
-        noise = (
-            self.rng.normal(0.0, config.gaussian_sigma, self.action_dim)
-            * (self.action_high - self.action_low)
-            / 2
+        noise = self.rng.normal(0.0, config.gaussian_sigma, self.action_dim) * (
+            (self.action_high - self.action_low) / 2
         )
-        return np.clip(self._greedy(obs[None])[0] + noise, self.action_low, self.action_high).astype(
-            np.float32
-        )
+        greedy = self._greedy(obs[None])[0]
+        return np.clip(greedy + noise, self.action_low, self.action_high).astype(np.float32)
 
-    @property
-    def epsilon(self) -> float:
-        if self.config.exploration != "epsilon":
-            return 0.0
-        return epsilon_at(self.num_timesteps, self.config.steps_per_episode, self.config.epsilon_exponent)
+    def predict(self, obs: np.ndarray, deterministic: bool = True) -> tuple[np.ndarray, None]:
+        """(action(s) inside the bounds, None) for obs [obs_dim] or [B, obs_dim], as
+        stable-baselines3 returns them (the second item is its recurrent state; RBF-DQN has none).
+
+        deterministic: the greedy centroid with mean weights; otherwise the training behaviour
+        (`act` with explore=True at the current step).
+        """
+        obs = np.asarray(obs, dtype=np.float32)
+        if obs.ndim not in (1, 2) or obs.shape[-1] != self.obs_dim:
+            raise ValueError(f"obs must have shape [{self.obs_dim}] or [B, {self.obs_dim}], got {obs.shape}")
+        batch = obs[None] if obs.ndim == 1 else obs
+        if deterministic:
+            self._modes(False, False)
+            actions = self._greedy(batch)
+        else:
+            actions = np.stack([self.act(o) for o in batch])
+        return (actions[0] if obs.ndim == 1 else actions), None
 
     # ------------------------------------------------------------------ learning
-    def store(self, obs, action, reward: float, next_obs, terminated: bool, truncated: bool) -> None:
-        """Pass one environment step through the n-step accumulator into the buffer."""
-        for t in self.nstep.push(obs, action, reward, next_obs, terminated, truncated):
+    def begin_episode(self) -> int:
+        """Start a training episode: clears the n-step window; returns the seed for env.reset, drawn
+        from the agent's generator so that a resumed run replays the same episodes."""
+        self.nstep.reset()
+        return int(self.rng.integers(2**31 - 1))
+
+    def observe(self, obs, action, reward: float, next_obs, terminated: bool, truncated: bool) -> None:
+        """Record one environment step: through the n-step window into the replay buffer; counts
+        the step (and the episode when it ended)."""
+        for t in self.nstep.push(obs, action, float(reward), next_obs, bool(terminated), bool(truncated)):
             self.buffer.add(t.obs, t.action, t.reward, t.next_obs, t.terminated, t.steps)
+        self.num_timesteps += 1
+        if terminated or truncated:
+            self.num_episodes += 1
+
+    @property
+    def ready_to_update(self) -> bool:
+        """True once the buffer holds a batch and config.learning_starts transitions."""
+        return len(self.buffer) >= max(self.config.batch_size, self.config.learning_starts)
 
     def batch_tensors(self, batch) -> tuple[torch.Tensor, ...]:
         """A sampled Batch as tensors on the device: (obs, actions, rewards clipped to +-reward_clip,
@@ -176,7 +199,10 @@ class RBFDQN:
         return obs, actions, rewards, next_obs, torch.as_tensor(discounts, device=device)
 
     def update(self) -> torch.Tensor:
-        """One gradient step on a sampled batch; returns the loss as a 0-d tensor (no host sync)."""
+        """One gradient step on a sampled batch; returns the loss as a 0-d tensor (no host sync).
+
+        TrainingDiverged if prioritized replay's new priorities are not finite.
+        """
         config = self.config
         if config.per:
             beta = annealed_beta(
@@ -222,45 +248,19 @@ class RBFDQN:
         self.num_updates += 1
         return loss.detach()
 
-    def learn(
-        self,
-        total_steps: int | None = None,
-        callback: Callable | None = None,
-        run_dir: str | os.PathLike | None = None,
-        progress_bar: bool = True,
-        resume: bool = False,
-    ) -> RBFDQN:
-        """Train until num_timesteps reaches total_steps (default config.total_steps).
-
-        callback(agent, info) is called after every evaluation; returning False stops training.
-        run_dir: where the config, CSV logs and checkpoints go (None: nothing is written).
-        """
-        from .trainer import train
-
-        train(
-            self,
-            total_steps or self.config.total_steps,
-            callback=callback,
-            run_dir=run_dir,
-            progress_bar=progress_bar,
-            resume=resume,
-        )
-        return self
-
     # ------------------------------------------------------------------ evaluation
     def make_eval_env(self, n: int) -> gym.vector.VectorEnv:
-        """n fresh copies of the training environment (from its id, or copies of an unregistered one)."""
-        if self.env.spec is None:
-            env_fns = [lambda: copy.deepcopy(self._env_template) for _ in range(n)]
-        else:
-            env_fns = [lambda: make_env(self.env_id, **self.env_kwargs) for _ in range(n)]
-        return gym.vector.SyncVectorEnv(env_fns)
+        """n fresh copies of the training environment as one vector environment."""
+        return gym.vector.SyncVectorEnv([self._make_env_copy for _ in range(n)])
 
     def evaluate(self, n_episodes: int = 10, seed: int | None = None) -> np.ndarray:
         """Undiscounted returns [n_episodes] of greedy episodes, run as one vector of environments
-        (one forward pass per time step for all of them), on environments separate from training."""
+        (one forward pass per time step for all of them), separate from the training environment.
+
+        seed: of the first episode (episode i uses seed + i); default 10_000 + 1_000 * agent seed.
+        """
         if not isinstance(n_episodes, int) or n_episodes <= 0:
-            raise ValueError(f"n_episodes must be a positive integer, got {n_episodes!r}")
+            raise ConfigError(f"n_episodes must be a positive integer, got {n_episodes!r}")
         seed = (10_000 + 1_000 * (self.seed or 0)) if seed is None else seed
         envs = self.make_eval_env(n_episodes)
         try:
@@ -276,8 +276,9 @@ class RBFDQN:
             envs.close()
         return returns
 
-    # ------------------------------------------------------------------ checkpoints
+    # ------------------------------------------------------------------ state and checkpoints
     def state_dict(self) -> dict:
+        """Everything but the replay buffer: config, environment, networks, optimiser, counters, RNGs."""
         return {
             "format": CHECKPOINT_FORMAT,
             "config": self.config.to_dict(),
@@ -294,46 +295,12 @@ class RBFDQN:
                 "timesteps": self.num_timesteps,
                 "updates": self.num_updates,
                 "episodes": self.num_episodes,
-                "elapsed_seconds": self.elapsed_seconds,
-                "eval_seconds": self.eval_seconds,
             },
-            "rng": {"numpy": _jsonable(self.rng.bit_generator.state), "torch": torch.get_rng_state()},
+            "rng": {"numpy": _plain_ints(self.rng.bit_generator.state), "torch": torch.get_rng_state()},
         }
 
-    def save(self, path: str | os.PathLike, include_buffer: bool = False) -> Path:
-        """Write a checkpoint atomically (and the replay buffer beside it as .npz when asked)."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp")
-        torch.save(self.state_dict(), tmp)
-        os.replace(tmp, path)
-        if include_buffer:
-            buffer_path = path.with_suffix(".buffer.npz")
-            tmp = buffer_path.with_name(buffer_path.name + ".tmp.npz")
-            state = self.buffer.state_dict()
-            np.savez(tmp, **{k: np.asarray(v) for k, v in state.items()})
-            os.replace(tmp, buffer_path)
-        return path
-
-    @staticmethod
-    def read_checkpoint(path: str | os.PathLike) -> dict:
-        """Load a checkpoint with weights-only deserialisation; CheckpointError if unusable."""
-        path = Path(path)
-        if not path.is_file():
-            raise CheckpointError(f"no checkpoint at {path}")
-        try:
-            state = torch.load(path, map_location="cpu", weights_only=True)
-        except Exception as error:  # truncated zip, garbage bytes, a pickle with arbitrary objects
-            raise CheckpointError(
-                f"{path} is not a readable RBF-DQN checkpoint (corrupt, truncated, or "
-                f"not written by RBFDQN.save): {type(error).__name__}: "
-                f"{str(error).splitlines()[0] if str(error) else ''}"
-            ) from None
-        if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
-            raise CheckpointError(f"{path} is not an RBF-DQN checkpoint of format {CHECKPOINT_FORMAT}")
-        return state
-
-    def load_state_dict(self, state: dict, buffer_path: Path | None = None) -> None:
+    def load_state_dict(self, state: dict) -> None:
+        """Restore a state_dict() (not the replay buffer: see load_buffer)."""
         if (
             state["obs_dim"] != self.obs_dim
             or state["action_low"] != self.action_low.tolist()
@@ -353,38 +320,70 @@ class RBFDQN:
         counters = state["counters"]
         self.num_timesteps, self.num_updates = counters["timesteps"], counters["updates"]
         self.num_episodes = counters["episodes"]
-        self.elapsed_seconds = float(counters["elapsed_seconds"])
-        self.eval_seconds = float(counters.get("eval_seconds", 0.0))  # older checkpoints lack it
         self.rng.bit_generator.state = state["rng"]["numpy"]
         torch.set_rng_state(state["rng"]["torch"])
-        if buffer_path is not None and buffer_path.is_file():
-            with np.load(buffer_path, allow_pickle=False) as data:
-                self.buffer.load_state_dict({k: data[k] for k in data.files})
+
+    def save(self, path: str | os.PathLike, include_buffer: bool = False, extra: Any = None) -> Path:
+        """Write a checkpoint atomically; with include_buffer, the replay buffer beside it
+        (path.buffer.npz). extra: plain data stored with it (the trainer keeps its clock there)."""
+        if include_buffer:  # first, so that a checkpoint never sits beside an older buffer unnoticed
+            self.save_buffer(buffer_path(path))
+        state = self.state_dict()
+        if extra is not None:
+            state["extra"] = extra
+        return write_checkpoint(path, state)
+
+    def save_buffer(self, path: str | os.PathLike) -> Path:
+        """The replay buffer as .npz, stamped with the step count it belongs to."""
+        return write_buffer(path, self.buffer.state_dict(), self.num_timesteps)
+
+    def load_buffer(self, path: str | os.PathLike) -> None:
+        """Fill the replay buffer from save_buffer's file; ReplayBufferError (naming the file and
+        what to do) if it is missing, truncated, foreign or from another step than the agent."""
+        arrays, timesteps = read_buffer(path, set(self.buffer.STATE_KEYS))
+        if timesteps is not None and timesteps != self.num_timesteps:
+            raise ReplayBufferError(
+                f"the replay buffer {path} was saved at step {timesteps}, but the checkpoint is at "
+                f"step {self.num_timesteps} (a run killed between writing the two?); resume without "
+                "it (`--without-buffer`, resume_buffer=False) or start over in a new run directory"
+            )
+        try:
+            self.buffer.load_state_dict(arrays)
+        except (ValueError, KeyError, IndexError) as error:
+            raise ReplayBufferError(
+                f"{path} does not fit this agent's replay buffer ({error}); resume without it "
+                "(`--without-buffer`, resume_buffer=False) or start over in a new run directory"
+            ) from None
 
     @classmethod
-    def load(cls, path: str | os.PathLike, env: gym.Env | str | None = None, device: str = "auto") -> RBFDQN:
-        """Rebuild an agent from a checkpoint (the replay buffer too if saved beside it)."""
+    def load(
+        cls,
+        path: str | os.PathLike,
+        env: gym.Env | str | None = None,
+        device: str = "auto",
+        load_buffer: bool = False,
+    ):
+        """Rebuild an agent from a checkpoint (and its replay buffer, saved beside it, when asked)."""
         path = Path(path)
-        state = cls.read_checkpoint(path)
+        state = read_checkpoint(path)
         try:
             config = Config.from_dict(dict(state["config"]))
         except (TypeError, ValueError) as error:
             raise CheckpointError(f"{path} holds an incompatible config: {error}") from None
         if env is None:
-            env = (
-                make_env(state["env_id"], **state.get("env_kwargs", {}))
-                if state.get("env_kwargs")
-                else state["env_id"]
-            )
+            env_kwargs = state.get("env_kwargs") or {}
+            env = make_env(state["env_id"], **env_kwargs) if env_kwargs else state["env_id"]
         agent = cls(config, env, seed=state["seed"], device=device)
-        agent.load_state_dict(state, path.with_suffix(".buffer.npz"))
+        agent.load_state_dict(state)
+        if load_buffer:
+            agent.load_buffer(buffer_path(path))
         return agent
 
 
-def _jsonable(value):
+def _plain_ints(value):
     """numpy's generator state with plain ints (weights-only loading accepts them)."""
     if isinstance(value, dict):
-        return {k: _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (np.integer,)):
+        return {k: _plain_ints(v) for k, v in value.items()}
+    if isinstance(value, np.integer):
         return int(value)
     return value

@@ -1,4 +1,4 @@
-"""The stochastic bandit regression of the paper's sec. 4.1 (figures 2 to 4; SPEC §5).
+"""The stochastic bandit regression of the paper's sec. 4.1 (figures 2 to 4; DESIGN.md §6).
 
 One state (the constant 1), actions (x, y) in [-2, 2]^2, gamma = 0, and a reward drawn from three
 components with probability 1/3 each: sin(x^2 + y^2), 2, and cbrt(x / 10) + 1.5 (the real cube
@@ -62,12 +62,12 @@ class BanditSettings:
     batch_size: int = 256
     n_samples: int = 100_000
     kappa: float = 0.1
-    """Huber threshold of the quantile loss. The agent's 1.0 (SPEC §2) is as wide as the gaps between
+    """Huber threshold of the quantile loss. The agent's 1.0 (DESIGN.md §3) is as wide as the gaps between
     these modes and smooths them together (measured: data/bandit_cpu_kappa1); 0.1 resolves them."""
 
 
 BANDIT_SCALES = {
-    # the reference's N = Q = 200 and about 50k updates
+    # the authors' code's N = Q = 200 and about 50k updates
     "paper": BanditSettings(),
     # about 1/20 of the paper's FLOPs per update; a few minutes on 2 cores
     "cpu": BanditSettings(

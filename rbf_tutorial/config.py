@@ -7,6 +7,15 @@ import json
 from dataclasses import dataclass, field
 from typing import Any
 
+from .errors import ConfigError
+from .variants import SWITCHES, variant_name, variant_switches
+
+CUSTOM = "custom"
+"""The scale of a Config whose sizes were set by hand."""
+
+SCALES = ("paper", "cpu", "quick")
+"""Preset scales: the paper's sizes (a GPU's work), a 2-core laptop, and seconds for CI (DESIGN.md §7)."""
+
 DUELING_OPERATORS = ("max", "mean", "base_offset")
 TD_LOSSES = ("mse", "huber")
 QUANTILE_REDUCTIONS = ("sum", "mean")
@@ -15,10 +24,15 @@ EXPLORATIONS = ("epsilon", "gaussian")
 
 @dataclass
 class Config:
-    """Hyperparameters of one RBF-DQN agent. Defaults are the paper's Pendulum-v1 values (SPEC §4)."""
+    """Hyperparameters of one RBF-DQN agent. Defaults are the paper's Pendulum-v1 values (DESIGN.md §5)."""
 
     task: str = "Pendulum-v1"
     """Gymnasium environment id (finite Box actions, flat Box observations)."""
+    variant: str = ""
+    """The name of the Rainbow components switched on ('vanilla', 'rainbow', 'dist_double', ...; see
+    variants.py). It must match the switches below; '' (the default) names them."""
+    scale: str = CUSTOM
+    """The preset scale the sizes and budgets come from ('paper', 'cpu', 'quick'), or 'custom'."""
     total_steps: int = 40_000
     """Environment steps of a full training run."""
 
@@ -58,7 +72,7 @@ class Config:
     grad_clip: float | None = None
     """Clip each module's gradient norm at this value (the reference uses 0.1 distributional); None: off."""
 
-    # --- exploration (SPEC §3) ---
+    # --- exploration (DESIGN.md §4) ---
     exploration: str = "epsilon"
     """'epsilon': eps = min(1, (step / steps_per_episode) ** (-1 / epsilon_exponent));
     'gaussian': greedy action plus N(0, gaussian_sigma) noise, clipped to the bounds."""
@@ -104,11 +118,21 @@ class Config:
 
     # --- evaluation and logging ---
     eval_every: int = 2_000
-    """Evaluate every this many environment steps (SPEC §3: 10 x steps_per_episode)."""
+    """Evaluate every this many environment steps (DESIGN.md §4: 10 x steps_per_episode)."""
     eval_episodes: int = 10
     """Greedy episodes per evaluation, run as a vector of environments."""
     checkpoint_every: int = 10_000
     """Write a checkpoint every this many steps (and at the end)."""
+
+    # --- speed levers: same arithmetic, different kernels (DESIGN.md §7) ---
+    fused_adam: bool = True
+    """Adam as one fused kernel over all parameters (False: PyTorch's per-parameter loop)."""
+    fast_dropout: bool = True
+    """The location module's dropout mask drawn with uniform_ (False: nn.Dropout's bernoulli_; the
+    same distribution, other random draws)."""
+    kernel_block_elements: int | None = 1 << 19
+    """Without autograd, large [B, M, N] kernels are built in blocks of about this many entries
+    (cache-sized); None builds every kernel in one go."""
 
     extra: dict[str, Any] = field(default_factory=dict)
     """Free-form notes (why a value was chosen); never read by the agent."""
@@ -123,7 +147,7 @@ class Config:
 
         def need(ok: bool, name: str, accepted: str) -> None:
             if not ok:
-                raise ValueError(f"Config.{name}={getattr(self, name)!r} is invalid: expected {accepted}")
+                raise ConfigError(f"Config.{name}={getattr(self, name)!r} is invalid: expected {accepted}")
 
         positive_ints = [
             "total_steps",
@@ -178,6 +202,31 @@ class Config:
         need(self.batch_size <= self.buffer_size, "batch_size", f"at most buffer_size={self.buffer_size}")
         need(self.learning_starts >= 0, "learning_starts", "a non-negative integer")
         need(isinstance(self.task, str) and self.task != "", "task", "a Gymnasium environment id")
+        need(
+            self.kernel_block_elements is None
+            or (isinstance(self.kernel_block_elements, int) and self.kernel_block_elements > 0),
+            "kernel_block_elements",
+            "None or a positive integer",
+        )
+        need(self.scale in (*SCALES, CUSTOM), "scale", f"one of {(*SCALES, CUSTOM)}")
+        need(isinstance(self.variant, str), "variant", "a variant name, or '' to name the switches")
+        self._check_variant()
+
+    def _check_variant(self) -> None:
+        actual = {name: getattr(self, name) for name in SWITCHES}
+        if self.variant == "":
+            self.variant = variant_name(actual)
+            return
+        expected = variant_switches(self.variant)
+        if expected["n_step"] > 1 and actual["n_step"] > 1:
+            expected["n_step"] = actual["n_step"]  # 'nstep' means n > 1, whatever n
+        if expected != actual:
+            wrong = {name: actual[name] for name in SWITCHES if actual[name] != expected[name]}
+            raise ConfigError(
+                f"Config.variant={self.variant!r} does not match the switches {wrong}: set "
+                f"variant={variant_name(actual)!r} (or '' to name the switches), or switch them as "
+                f"{self.variant!r} does: {expected}"
+            )
 
     # --- serialisation ---
     def to_dict(self) -> dict[str, Any]:
@@ -192,17 +241,28 @@ class Config:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Config:
-        """Rebuild a Config; unknown keys are an error naming them."""
+        """Rebuild a Config; unknown keys are an error naming them.
+
+        Configs saved before `variant` and `scale` were fields kept them in `extra`; they move back.
+        """
+        data = dict(data)
+        extra = dict(data.get("extra") or {})
+        for name in ("variant", "scale"):
+            if name not in data and name in extra:
+                data[name] = extra.pop(name)
+        data["extra"] = extra
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(data) - known)
         if unknown:
-            raise ValueError(f"unknown Config fields {unknown}; accepted fields: {sorted(known)}")
+            raise ConfigError(f"unknown Config fields {unknown}; accepted fields: {sorted(known)}")
+        data.setdefault("scale", CUSTOM)  # an old config without these names; the variant is
+        data.setdefault("variant", "")  # named from its switches
         return cls(**data)
 
     def __str__(self) -> str:
         rows = [(f.name, getattr(self, f.name)) for f in dataclasses.fields(self) if f.name != "extra"]
         width = max(len(name) for name, _ in rows)
-        lines = [f"Config ({self.task})", "-" * (width + 24)]
+        lines = [f"Config ({self.task}, {self.variant}, {self.scale} scale)", "-" * (width + 24)]
         lines += [f"{name:<{width}}  {value}" for name, value in rows]
         for key, why in self.extra.items():
             lines.append(f"# {key}: {why}")

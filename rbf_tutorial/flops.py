@@ -1,4 +1,4 @@
-"""FLOPs of one RBF-DQN update, counted from the shapes (SPEC §6), and the machine's matmul rate."""
+"""FLOPs of one RBF-DQN update, counted from the shapes (DESIGN.md §7), and the machine's matmul rate."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""Per-sample losses: the scalar TD loss and the quantile Huber loss (SPEC §2).
+"""Per-sample losses: the scalar TD loss and the quantile Huber loss (paper sec. 3.2, Algorithm 1;
+DESIGN.md §3).
 
 Both return one loss per sample so that prioritized replay can use them as priorities; optional
 importance weights multiply the per-sample losses.
@@ -45,7 +46,7 @@ def quantile_huber_loss(
     """Quantile Huber loss per sample (QR-DQN): pred [B, Q], target [B, Q'] -> [B].
 
     rho_i(u) = |tau_i - 1{u < 0}| * Huber_kappa(u) / kappa with u = target_j - pred_i, summed over the
-    predicted quantiles i ('sum'; 'mean' divides by Q as the reference does) and averaged over
+    predicted quantiles i ('sum'; 'mean' divides by Q as the authors' code does) and averaged over
     the target samples j.
     """
     if pred.ndim != 2 or target.ndim != 2 or pred.shape[0] != target.shape[0]:

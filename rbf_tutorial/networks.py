@@ -1,4 +1,4 @@
-"""The two modules of RBF-DQN (SPEC §1, §2): centroid locations a_i(s) and centroid values v_i(s),
+"""The two modules of RBF-DQN (DESIGN.md §2, §3): centroid locations a_i(s) and centroid values v_i(s),
 with the dueling and noisy options, combined into one RBF Q-network."""
 
 from __future__ import annotations
@@ -115,6 +115,7 @@ class CentroidLocations(nn.Module):
         n_centroids: int,
         hidden: tuple[int, ...] = (512,),
         dropout: float = 0.4,
+        fast_dropout: bool = True,
     ):
         super().__init__()
         low_t = torch.as_tensor(np.asarray(low, dtype=np.float32)).flatten()
@@ -132,7 +133,8 @@ class CentroidLocations(nn.Module):
             linear = nn.Linear(in_dim, width)
             nn.init.xavier_uniform_(linear.weight)
             nn.init.zeros_(linear.bias)
-            layers += [linear, FastDropout(dropout), nn.ReLU()]
+            drop = FastDropout(dropout) if fast_dropout else nn.Dropout(dropout)
+            layers += [linear, drop, nn.ReLU()]
             in_dim = width
         out = nn.Linear(in_dim, n_centroids * self.action_dim)
         # Small weights and a wide bias spread the initial centroids over the whole action box.
@@ -226,6 +228,7 @@ class RBFQNetwork(nn.Module):
         super().__init__()
         self.beta = float(config.beta)
         self.distributional = bool(config.distributional)
+        self.block_elements = config.kernel_block_elements
         self.locations = CentroidLocations(
             obs_dim,
             action_low,
@@ -233,6 +236,7 @@ class RBFQNetwork(nn.Module):
             config.n_centroids,
             config.location_hidden,
             config.location_dropout,
+            config.fast_dropout,
         )
         self.values = CentroidValues(
             obs_dim,
@@ -247,17 +251,19 @@ class RBFQNetwork(nn.Module):
 
     def q(self, obs: Tensor, actions: Tensor) -> Tensor:
         """Q at actions: obs [B, obs_dim], actions [B, M, A] -> [B, M], or quantiles [B, M, Q]."""
-        return rbf_q(self.locations(obs), self.values(obs), actions, self.beta)
+        return rbf_q(self.locations(obs), self.values(obs), actions, self.beta, self.block_elements)
 
     def greedy(self, obs: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         """Best centroid per state: obs [B, obs_dim] -> (action [B, A], Q [B], index [B])."""
-        return greedy_action(self.locations(obs), self.values.mean_values(obs), self.beta)
+        return greedy_action(
+            self.locations(obs), self.values.mean_values(obs), self.beta, self.block_elements
+        )
 
     def reset_noise(self) -> None:
         self.values.reset_noise()
 
     def parameter_groups(self, lr: float, lr_location: float) -> list[dict]:
-        """Adam groups: value side at lr, location side at lr_location (SPEC §1)."""
+        """Adam groups: value side at lr, location side at lr_location (DESIGN.md §2)."""
         return [
             {"params": list(self.values.parameters()), "lr": lr},
             {"params": list(self.locations.parameters()), "lr": lr_location},

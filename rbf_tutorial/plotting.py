@@ -1,4 +1,8 @@
-"""Plots: learning curves of one or many runs (mean and a 95% confidence band over seeds)."""
+"""Plots of learning curves: mean and a 95% confidence band over seeds.
+
+Curves are arrays [K, 2] of (step, mean greedy return); `run_dir.load_curves` reads them from run
+directories. Nothing here reads or writes run files except the PNG it is asked to save.
+"""
 
 from __future__ import annotations
 
@@ -6,8 +10,6 @@ import os
 from pathlib import Path
 
 import numpy as np
-
-from .trainer import load_evaluations
 
 
 def mean_and_ci(curves: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -23,21 +25,20 @@ def mean_and_ci(curves: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.nd
 
 
 def plot_learning_curves(
-    runs: dict[str, list[str | os.PathLike]], title: str = "", ax=None, threshold: float | None = None
+    curves: dict[str, list[np.ndarray]], title: str = "", ax=None, threshold: float | None = None
 ):
-    """runs: label -> run directories (one per seed). Returns the matplotlib Axes."""
+    """curves: label -> one [K, 2] array of (step, return) per seed. Returns the matplotlib Axes."""
     if ax is None:
         import matplotlib.pyplot as plt
 
         _, ax = plt.subplots(figsize=(6, 4))
-    for label, dirs in runs.items():
-        curves = [load_evaluations(d) for d in dirs]
-        curves = [c for c in curves if len(c)]
-        if not curves:
+    for label, seeds in curves.items():
+        seeds = [np.asarray(c).reshape(-1, 2) for c in seeds]
+        seeds = [c for c in seeds if len(c)]
+        if not seeds:
             continue
-        steps, mean, half = mean_and_ci(curves)
-        seeds = f"{len(curves)} seed{'s' if len(curves) > 1 else ''}"
-        ax.plot(steps, mean, label=f"{label} ({seeds})")
+        steps, mean, half = mean_and_ci(seeds)
+        ax.plot(steps, mean, label=f"{label} ({len(seeds)} seed{'s' if len(seeds) > 1 else ''})")
         ax.fill_between(steps, mean - half, mean + half, alpha=0.25)
     if threshold is not None:
         ax.axhline(threshold, color="grey", ls="--", lw=1, label=f"{threshold:g}")
@@ -49,12 +50,12 @@ def plot_learning_curves(
     return ax
 
 
-def save_learning_curve(run_dir: str | os.PathLike, path: str | os.PathLike, title: str = "") -> Path:
-    """One run's evaluations.csv as a PNG."""
+def save_learning_curve(curve: np.ndarray, path: str | os.PathLike, title: str = "") -> Path:
+    """One run's curve [K, 2] of (step, return) as a PNG."""
     from matplotlib.figure import Figure  # no pyplot: leaves a notebook's inline backend alone
 
     fig = Figure(figsize=(6, 4))
-    plot_learning_curves({"greedy evaluation": [run_dir]}, title=title, ax=fig.subplots())
+    plot_learning_curves({"greedy evaluation": [curve]}, title=title, ax=fig.subplots())
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=120)

@@ -1,12 +1,14 @@
-"""Presets: the paper's seven tasks at three scales, and the named Rainbow variants (SPEC §4, §6)."""
+"""Presets: the paper's seven tasks at three scales, for any variant (DESIGN.md §5, §7)."""
 
 from __future__ import annotations
 
-from .config import Config
+from .config import SCALES, Config
+from .errors import ConfigError
+from .variants import VARIANTS, variant_switches
 
-SCALES = ("paper", "cpu", "quick")
+__all__ = ["CPU_STEPS", "PAPER_TASKS", "SCALES", "VARIANTS", "preset"]
 
-# SPEC §4 (paper appendix A.5): steps, N, beta, lr, lr_location, reward clip, steps per episode.
+# The paper's appendix A.5 (DESIGN.md §5): steps, N, beta, lr, lr_location, reward clip, steps per episode.
 PAPER_TASKS: dict[str, dict] = {
     "Pendulum-v1": dict(
         total_steps=40_000,
@@ -74,7 +76,7 @@ PAPER_TASKS: dict[str, dict] = {
     ),
 }
 
-# cpu scale: a 2-core laptop. Sizes are cut where the update's FLOPs are (SPEC §6); the rates,
+# cpu scale: a 2-core laptop. Sizes are cut where the update's FLOPs are (DESIGN.md §7); the rates,
 # temperatures and clips stay the paper's. The measurements behind them: data/pendulum_cpu/README.md.
 CPU_STEPS = {
     "Pendulum-v1": 10_000,
@@ -89,7 +91,7 @@ CPU_SIZES = dict(value_hidden=(256, 256), location_hidden=(256,), n_quantiles=32
 CPU_CENTROIDS = {100: 50, 500: 100}
 CPU_NOTES = {
     "sizes": "value 2x256, location 1x256, Q=32, N halved (100->50) or /5 (500->100): about 1/10 "
-    "of the paper's FLOPs per update (SPEC §6)",
+    "of the paper's FLOPs per update (DESIGN.md §7)",
     "total_steps": "Pendulum: -200 reached by 6k to 8k steps in the first measured runs, so 10k; "
     "MuJoCo: 300k, a few hours here",
 }
@@ -108,71 +110,22 @@ QUICK = dict(
 )
 QUICK_STEPS = 400
 
-# Each token switches on one Rainbow component; variant names join tokens with "_".
-TOKENS = {
-    "dist": "distributional",
-    "distributional": "distributional",
-    "double": "double",
-    "per": "per",
-    "dueling": "dueling",
-    "noisy": "noisy",
-    "nstep": "n_step",
-}
-NSTEP = 3
-VARIANTS = (
-    "vanilla",
-    "double",
-    "per",
-    "dueling",
-    "distributional",
-    "noisy",
-    "nstep",
-    "rainbow",
-    "dist_double",
-    "dist_per",
-    "double_per",
-    "double_dueling_per",
-    "dist_double_dueling",
-    "dist_double_dueling_per",
-    "dist_dueling",
-    "dueling_per",
-)
-
-
-def variant_switches(variant: str) -> dict:
-    """Component switches of a variant name: 'vanilla', 'rainbow' or tokens joined by '_'."""
-    if not isinstance(variant, str) or not variant:
-        raise ValueError(f"variant must be a name such as {VARIANTS}, got {variant!r}")
-    switches = dict(double=False, dueling=False, per=False, distributional=False, noisy=False, n_step=1)
-    if variant == "vanilla":
-        return switches
-    names = ["dist", "double", "per"] if variant == "rainbow" else variant.split("_")
-    for name in names:
-        if name not in TOKENS:
-            raise ValueError(
-                f"unknown variant {variant!r}: {name!r} is not a component. Known variants: "
-                f"{', '.join(VARIANTS)}; or join components {sorted(set(TOKENS))} with '_'"
-            )
-        field = TOKENS[name]
-        switches[field] = NSTEP if field == "n_step" else True
-    return switches
-
 
 def preset(task: str = "Pendulum-v1", variant: str = "rainbow", scale: str = "cpu") -> Config:
     """The Config of `variant` on `task` at `scale` ('paper', 'cpu' or 'quick')."""
     if task not in PAPER_TASKS:
-        raise ValueError(
+        raise ConfigError(
             f"no preset for task {task!r}; presets exist for {', '.join(PAPER_TASKS)}. "
             "For another environment: dataclasses.replace(preset(...), task='YourEnv-v0')"
         )
     if scale not in SCALES:
-        raise ValueError(f"unknown scale {scale!r}; expected one of {SCALES}")
+        raise ConfigError(f"unknown scale {scale!r}; expected one of {SCALES}")
     values = dict(PAPER_TASKS[task])
     values.update(variant_switches(variant))
     spe = values["steps_per_episode"]
-    values["eval_every"] = 10 * spe  # SPEC §3
+    values["eval_every"] = 10 * spe  # DESIGN.md §4
     values["checkpoint_every"] = 50 * spe
-    extra = {"variant": variant, "scale": scale}
+    extra = {}
     if scale == "cpu":
         values.update(CPU_SIZES)
         values["n_centroids"] = CPU_CENTROIDS[values["n_centroids"]]
@@ -183,4 +136,4 @@ def preset(task: str = "Pendulum-v1", variant: str = "rainbow", scale: str = "cp
         values.update(QUICK)
         values["total_steps"] = QUICK_STEPS
         values["eval_every"] = QUICK_STEPS // 2
-    return Config(task=task, **values, extra=extra)
+    return Config(task=task, variant=variant, scale=scale, **values, extra=extra)

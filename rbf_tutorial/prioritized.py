@@ -1,4 +1,7 @@
-"""Proportional prioritized replay (Schaul et al. 2015) on a sum-tree (SPEC §2)."""
+"""Proportional prioritized replay (Schaul et al. 2015) on a sum-tree (DESIGN.md §3).
+
+The importance-weight exponent's schedule is `schedules.annealed_beta`.
+"""
 
 from __future__ import annotations
 
@@ -8,15 +11,11 @@ from .replay import Batch, ReplayBuffer
 from .sum_tree import SumTree
 
 
-def annealed_beta(step: int, total_steps: int, start: float = 0.4, end: float = 1.0) -> float:
-    """Importance-weight exponent, linear from `start` at step 0 to `end` at total_steps."""
-    fraction = min(max(step / max(total_steps, 1), 0.0), 1.0)
-    return start + fraction * (end - start)
-
-
 class PrioritizedReplay(ReplayBuffer):
     """P(i) = p_i^alpha / sum_k p_k^alpha; new transitions enter at the current max priority;
     importance weights (N P(i))^-beta are normalised by their max over the batch."""
+
+    STATE_KEYS = ReplayBuffer.STATE_KEYS | {"priorities", "max_priority"}
 
     def __init__(
         self,

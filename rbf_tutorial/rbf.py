@@ -13,7 +13,7 @@ from torch import Tensor
 
 DISTANCE_EPS = 1e-7
 NO_GRAD_BLOCK_ELEMENTS = 1 << 19
-"""Kernel entries per block when Q is evaluated without autograd (2 MB of float32: cache-sized)."""
+"""Default kernel entries per block when Q is evaluated without autograd (2 MB of float32: cache-sized)."""
 
 
 def _check(name: str, tensor: Tensor, ndim: int, expected: str) -> None:
@@ -64,11 +64,19 @@ def rbf_weights(centroids: Tensor, actions: Tensor, beta: float) -> Tensor:
     return torch.softmax(logits, dim=-1)
 
 
-def rbf_q(centroids: Tensor, values: Tensor, actions: Tensor, beta: float) -> Tensor:
+def rbf_q(
+    centroids: Tensor,
+    values: Tensor,
+    actions: Tensor,
+    beta: float,
+    block_elements: int | None = NO_GRAD_BLOCK_ELEMENTS,
+) -> Tensor:
     """Q (or its quantiles) at given actions (eq. 1; the quantile form of sec. 3.2).
 
     centroids [B, N, A], values [B, N] -> Q [B, M];
     centroids [B, N, A], values [B, N, Q] (quantiles) -> quantiles [B, M, Q].
+    block_elements: without autograd, build kernels of more than 4x this many entries in blocks of
+    states of about this size (the same result, cache-friendly); None: always in one go.
     """
     _check("centroids", centroids, 3, "[batch, n_centroids, action_dim]")
     if values.ndim not in (2, 3) or values.shape[:2] != centroids.shape[:2]:
@@ -84,8 +92,8 @@ def rbf_q(centroids: Tensor, values: Tensor, actions: Tensor, beta: float) -> Te
         # its elementwise passes are memory-bound once B * M * N is large (N = 500: 256 MB a pass).
         per_state = actions.shape[1] * centroids.shape[1]
         # small kernels in one go (measured: blocking a [256, 50, 50] kernel costs 6%)
-        small = centroids.shape[0] * per_state <= 4 * NO_GRAD_BLOCK_ELEMENTS
-        rows = centroids.shape[0] if small else max(1, NO_GRAD_BLOCK_ELEMENTS // per_state)
+        small = block_elements is None or centroids.shape[0] * per_state <= 4 * block_elements
+        rows = centroids.shape[0] if small else max(1, block_elements // per_state)
         out = torch.cat(
             [
                 _mix_no_grad(centroids[i : i + rows], mixed[i : i + rows], actions[i : i + rows], beta)
@@ -102,22 +110,26 @@ def _mix_no_grad(centroids: Tensor, values: Tensor, actions: Tensor, beta: float
     return torch.bmm(kernel, values).div_(kernel.sum(-1, keepdim=True))
 
 
-def q_at_centroids(centroids: Tensor, values: Tensor, beta: float) -> Tensor:
+def q_at_centroids(
+    centroids: Tensor, values: Tensor, beta: float, block_elements: int | None = NO_GRAD_BLOCK_ELEMENTS
+) -> Tensor:
     """Q at every centroid location of each state: the [B, N, N] kernel applied to the values.
 
     centroids [B, N, A], values [B, N] -> Q [B, N] (entry m is Q(s, a_m(s))).
     """
     if values.ndim != 2:
         raise ValueError(f"values must have shape [B, N] (scalar values), got {tuple(values.shape)}")
-    return rbf_q(centroids, values, centroids, beta)
+    return rbf_q(centroids, values, centroids, beta, block_elements)
 
 
-def greedy_action(centroids: Tensor, values: Tensor, beta: float) -> tuple[Tensor, Tensor, Tensor]:
+def greedy_action(
+    centroids: Tensor, values: Tensor, beta: float, block_elements: int | None = NO_GRAD_BLOCK_ELEMENTS
+) -> tuple[Tensor, Tensor, Tensor]:
     """The best centroid of each state (eq. 2: within O(e^-beta) of the true max over actions).
 
     centroids [B, N, A], values [B, N] -> (action [B, A], Q at that action [B], index [B]).
     """
-    q = q_at_centroids(centroids, values, beta)
+    q = q_at_centroids(centroids, values, beta, block_elements)
     best_q, index = q.max(dim=-1)
     action = centroids.gather(1, index.view(-1, 1, 1).expand(-1, 1, centroids.shape[-1])).squeeze(1)
     return action, best_q, index

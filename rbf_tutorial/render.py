@@ -10,6 +10,7 @@ import gymnasium as gym
 import numpy as np
 
 from .envs import make_env
+from .errors import RenderError
 
 RENDER_HELP = (
     "No OpenGL backend could render. MuJoCo needs MUJOCO_GL=egl (Mesa's EGL: apt-get install "
@@ -51,7 +52,7 @@ def make_render_env(
         if fast:
             fast_mujoco_rendering(env)
     except (ImportError, RuntimeError, AttributeError) as error:
-        raise RuntimeError(
+        raise RenderError(
             f"{RENDER_HELP} (MUJOCO_GL={os.environ.get('MUJOCO_GL')!r}; the error was: {error})"
         ) from error
     return env
@@ -79,7 +80,7 @@ def rollout_frames(
         if terminated or truncated:
             break
     if frames[0] is None:
-        raise RuntimeError(
+        raise RenderError(
             f"the environment returned no frames: was it made with render_mode='rgb_array'? {RENDER_HELP}"
         )
     return frames, total
@@ -107,15 +108,36 @@ def show_video(frames: list[np.ndarray], fps: int = 30, **kwargs) -> None:
 
 
 def check_renderer(task: str = "Hopper-v5") -> np.ndarray:
-    """Render one frame of `task` or raise RuntimeError saying what to install. Returns the frame."""
+    """Render one frame of `task` or raise RenderError (a RuntimeError) saying what to install. Returns the frame."""
     env = make_render_env(task)
     try:
         env.reset(seed=0)
         frame = env.render()
     except Exception as error:  # GL failures surface as many exception types
-        raise RuntimeError(f"{RENDER_HELP} (the error was: {error!r})") from error
+        raise RenderError(f"{RENDER_HELP} (the error was: {error!r})") from error
     finally:
         env.close()
     if frame is None or frame.ndim != 3 or frame.max() == frame.min():
-        raise RuntimeError(f"rendering {task} gave an empty frame. {RENDER_HELP}")
+        raise RenderError(f"rendering {task} gave an empty frame. {RENDER_HELP}")
     return frame
+
+
+def can_render(env: gym.Env) -> bool:
+    """Whether env's kind renders rgb_array frames (custom environments may not)."""
+    return "rgb_array" in (env.metadata.get("render_modes") or [])
+
+
+def render_rollout(
+    agent, path: str | os.PathLike, seed: int = 0, max_steps: int = 1000
+) -> tuple[Path, float, int]:
+    """A greedy rollout of an agent (anything with env_id, env_kwargs and predict) on its task,
+    written to a video with mediapy: (path, return, frames)."""
+    env = make_render_env(agent.env_id, **agent.env_kwargs)
+    try:
+        frames, total = rollout_frames(
+            env, lambda obs: agent.predict(obs, deterministic=True)[0], max_steps=max_steps, seed=seed
+        )
+        write_video(path, frames, fps=env_fps(env))
+    finally:
+        env.close()
+    return Path(path), total, len(frames)

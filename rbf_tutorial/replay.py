@@ -67,6 +67,8 @@ class ReplayBuffer:
         return self._gather(self.rng.integers(0, self.size, size=batch_size))
 
     _ARRAYS = ("obs", "actions", "rewards", "next_obs", "terminated", "steps")
+    STATE_KEYS = frozenset(_ARRAYS) | {"position", "size"}
+    """The keys of state_dict()."""
 
     def state_dict(self) -> dict:
         """The stored transitions (only the filled part) and the write position."""
@@ -78,6 +80,10 @@ class ReplayBuffer:
         size = int(state["size"])
         if size > self.capacity:
             raise ValueError(f"saved buffer holds {size} transitions, more than capacity {self.capacity}")
+        for name in self._ARRAYS:
+            array, expected = np.asarray(state[name]), (size, *getattr(self, name).shape[1:])
+            if array.shape != expected:
+                raise ValueError(f"saved buffer's {name} has shape {array.shape}, expected {expected}")
         for name in self._ARRAYS:
             getattr(self, name)[:size] = np.asarray(state[name])
         self.position, self.size = int(state["position"]), size

@@ -1,6 +1,6 @@
 """Bootstrap targets for scalar and quantile heads, plain or double (eq. 5, Algorithm 1).
 
-Efficient form (SPEC §6): the argmax uses the mean over quantiles folded into the value head
+Efficient form (DESIGN.md §7): the argmax uses the mean over quantiles folded into the value head
 (N outputs, not N x Q); only the chosen action's row of quantiles is mixed; each network runs its
 value module once per batch.
 """

@@ -14,7 +14,8 @@ from toy_envs import (
 )
 
 from rbf_tutorial import RBFDQN, CheckpointError, Config, TrainingDiverged, preset
-from rbf_tutorial.agent import epsilon_at
+from rbf_tutorial.checkpoint import read_checkpoint
+from rbf_tutorial.schedules import epsilon_at
 
 
 def toy_config(**changes):
@@ -45,24 +46,25 @@ def test_learn_predict_save_load_round_trip(tmp_path, variant):
         **{
             k: v
             for k, v in preset("Pendulum-v1", variant, "quick").__dict__.items()
-            if k in ("double", "dueling", "per", "distributional", "noisy", "n_step")
+            if k in ("variant", "double", "dueling", "per", "distributional", "noisy", "n_step")
         },
     )
     agent = RBFDQN(config, TargetReach(), seed=1).learn(120, progress_bar=False)
     assert agent.num_timesteps == 120 and agent.num_updates == 120 - 31 - (config.n_step - 1)
     obs = np.random.default_rng(0).uniform(-1, 1, size=(50, 2)).astype(np.float32)
-    actions = agent.predict(obs)
+    actions, state = agent.predict(obs)
+    assert state is None  # stable-baselines3's (action, state) tuple
     low, high = np.array([-3.0, 0.0]), np.array([-1.0, 5.0])
     assert actions.shape == (50, 2) and (actions >= low).all() and (actions <= high).all()
-    assert agent.predict(obs[0]).shape == (2,)
+    assert agent.predict(obs[0])[0].shape == (2,)
     for bad in (np.zeros(3), np.zeros((4, 5)), np.float32(1.0)):
         with pytest.raises(ValueError, match=r"obs must have shape \[2\]"):
             agent.predict(bad)
-    explored = agent.predict(obs, deterministic=False)
+    explored, _ = agent.predict(obs, deterministic=False)
     assert (explored >= low).all() and (explored <= high).all()
     path = agent.save(tmp_path / "agent.pt")
     loaded = RBFDQN.load(path, env=TargetReach())
-    np.testing.assert_array_equal(loaded.predict(obs), actions)
+    np.testing.assert_array_equal(loaded.predict(obs)[0], actions)
     assert loaded.num_timesteps == 120 and loaded.config == config
 
 
@@ -92,7 +94,7 @@ def test_resume_after_a_kill_matches_an_uninterrupted_run(tmp_path):
         RBFDQN(config, TargetReach(), seed=5).learn(
             200, callback=kill, run_dir=tmp_path / "killed", progress_bar=False
         )
-    killed = RBFDQN.read_checkpoint(tmp_path / "killed" / "checkpoints" / "last.pt")
+    killed = read_checkpoint(tmp_path / "killed" / "checkpoints" / "last.pt")
     # checkpoint_every=40 with 20-step episodes: the last checkpoint was written at step 80
     assert killed["counters"]["timesteps"] == 80
     with pytest.raises(ValueError, match="--resume"):
@@ -117,7 +119,7 @@ def test_callback_returning_false_stops_training():
 
 
 def test_noisy_and_dropout_differ_between_train_and_eval():
-    agent = RBFDQN(toy_config(noisy=True, location_dropout=0.4), TargetReach(), seed=0)
+    agent = RBFDQN(toy_config(variant="dist_double_per_noisy", noisy=True, location_dropout=0.4), TargetReach(), seed=0)
     obs = torch.randn(8, 2)
     agent.online.eval()
     a1, a2 = agent.online.greedy(obs)[0], agent.online.greedy(obs)[0]
@@ -199,7 +201,7 @@ def test_nan_loss_stops_and_keeps_the_last_good_checkpoint(tmp_path):
     config = toy_config()
     with pytest.raises(TrainingDiverged, match="last good checkpoint"):
         RBFDQN(config, TargetReach(nan_after=130), seed=0).learn(200, run_dir=tmp_path, progress_bar=False)
-    state = RBFDQN.read_checkpoint(tmp_path / "checkpoints" / "last.pt")
+    state = read_checkpoint(tmp_path / "checkpoints" / "last.pt")
     assert state["counters"]["timesteps"] == 120
     assert all(torch.isfinite(v).all() for v in state["online"].values())
     assert len(read_rows(tmp_path / "episodes.csv")) >= 6

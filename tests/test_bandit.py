@@ -9,7 +9,7 @@ from rbf_tutorial import bandit
 
 
 def test_exact_expectations_at_the_probe_points():
-    # SPEC §5, with the real cube root: 0.946, 1.167, 1.322
+    # paper sec. 4.1 (DESIGN.md §6), with the real cube root: 0.946, 1.167, 1.322
     expected = [np.mean([np.sin(x * x + y * y), 2.0, np.cbrt(x / 10) + 1.5]) for x, y in bandit.PROBE_POINTS]
     got = [float(bandit.expected_reward(x, y)) for x, y in bandit.PROBE_POINTS]
     np.testing.assert_allclose(got, expected)

@@ -2,7 +2,7 @@ import matplotlib
 import numpy as np
 
 from rbf_tutorial.plotting import mean_and_ci, save_learning_curve
-from rbf_tutorial.trainer import EVAL_FIELDS, write_csv
+from rbf_tutorial.run_dir import EVAL_FIELDS, load_evaluations, write_csv
 
 
 def test_mean_and_ci_against_the_formula():
@@ -18,6 +18,6 @@ def test_learning_curve_png_leaves_the_backend_alone(tmp_path):
     rows = [dict.fromkeys(EVAL_FIELDS, 0) | {"step": s, "mean_return": -1000 + s} for s in (100, 200, 300)]
     write_csv(tmp_path / "evaluations.csv", EVAL_FIELDS, rows)
     backend = matplotlib.get_backend()
-    path = save_learning_curve(tmp_path, tmp_path / "curve.png", title="t")
+    path = save_learning_curve(load_evaluations(tmp_path), tmp_path / "curve.png", title="t")
     assert matplotlib.get_backend() == backend
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -1,7 +1,8 @@
 import numpy as np
 import pytest
 
-from rbf_tutorial.prioritized import PrioritizedReplay, annealed_beta
+from rbf_tutorial.prioritized import PrioritizedReplay
+from rbf_tutorial.schedules import annealed_beta
 
 
 def filled(n=20, capacity=32, alpha=0.6, seed=0):
