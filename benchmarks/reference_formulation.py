@@ -17,13 +17,13 @@ import time
 from pathlib import Path
 
 import torch
-from update_microbench import fill
+from common import fill
 
 from rbf_tutorial import RBFDQN, preset
 from rbf_tutorial.losses import quantile_huber_loss
 from rbf_tutorial.rbf import rbf_weights
-from rbf_tutorial.targets import bootstrap_target
 from rbf_tutorial.run_dir import write_csv
+from rbf_tutorial.targets import bootstrap_target
 
 
 def library_loss(agent: RBFDQN, obs, actions, rewards, next_obs, discounts) -> torch.Tensor:

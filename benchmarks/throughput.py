@@ -33,7 +33,7 @@ def ours(task: str, variant: str, steps: int, warmup: int) -> float:
     agent = RBFDQN(config, seed=0, device="cpu")
     agent.learn(warmup, progress_bar=False)
     start = time.perf_counter()
-    agent.learn(warmup + steps, progress_bar=False)
+    agent.learn(steps, progress_bar=False, reset_num_timesteps=False)  # continue counting
     return steps / (time.perf_counter() - start)
 
 

@@ -12,42 +12,17 @@ from __future__ import annotations
 
 import argparse
 import platform
-import statistics
 import time
 from pathlib import Path
 
-import numpy as np
 import torch
+from common import fill, time_updates
 
 from rbf_tutorial import RBFDQN, preset
 from rbf_tutorial.flops import matmul_rate, update_flops
 from rbf_tutorial.run_dir import write_csv
 
 VARIANTS = ["vanilla", "double", "per", "dueling", "distributional", "noisy", "nstep", "rainbow"]
-
-
-def fill(agent: RBFDQN, n: int) -> None:
-    env, rng = agent.env, np.random.default_rng(0)
-    obs, _ = env.reset(seed=0)
-    for _ in range(n):
-        action = rng.uniform(agent.action_low, agent.action_high).astype(np.float32)
-        next_obs, reward, terminated, truncated, _ = env.step(action)
-        agent.store(obs, action, float(reward), next_obs, terminated, truncated)
-        obs = env.reset()[0] if terminated or truncated else next_obs
-
-
-def time_updates(agent: RBFDQN, repeats: int, warmup: int = 3) -> float:
-    sync = torch.cuda.synchronize if agent.device.type == "cuda" else (lambda: None)
-    for _ in range(warmup):
-        agent.update()
-    sync()
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        agent.update()
-        sync()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times)
 
 
 def main() -> None:

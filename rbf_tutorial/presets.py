@@ -90,8 +90,8 @@ CPU_STEPS = {
 CPU_SIZES = dict(value_hidden=(256, 256), location_hidden=(256,), n_quantiles=32)
 CPU_CENTROIDS = {100: 50, 500: 100}
 CPU_NOTES = {
-    "sizes": "value 2x256, location 1x256, Q=32, N halved (100->50) or /5 (500->100): about 1/10 "
-    "of the paper's FLOPs per update (DESIGN.md §7)",
+    "sizes": "value 2x256, location 1x256, Q=32, N halved (100->50) or /5 (500->100): 1/5 to 1/10 "
+    "of the paper's FLOPs per scalar update, 1/17 to 1/48 per distributional one (DESIGN.md §7)",
     "total_steps": "Pendulum: -200 reached by 6k to 8k steps in the first measured runs, so 10k; "
     "MuJoCo: 300k, a few hours here",
 }

@@ -39,7 +39,7 @@ def bootstrap_target(
         best_action, _, _ = online.greedy(next_obs)
     else:
         mean_values = target_values.mean(-1) if target.distributional else target_values
-        best_action, _, _ = greedy_action(target_centroids, mean_values, target.beta)
+        best_action, _, _ = greedy_action(target_centroids, mean_values, target.beta, target.block_elements)
     weights = rbf_weights(target_centroids, best_action.unsqueeze(1), target.beta)  # [B, 1, N]
     if target.distributional:
         next_q = torch.bmm(weights, target_values).squeeze(1)  # [B, Q]: only a*'s row is mixed
