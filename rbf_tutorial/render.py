@@ -108,7 +108,9 @@ def show_video(frames: list[np.ndarray], fps: int = 30, **kwargs) -> None:
 
 
 def check_renderer(task: str = "Hopper-v5") -> np.ndarray:
-    """Render one frame of `task` or raise RenderError (a RuntimeError) saying what to install. Returns the frame."""
+    """Render one frame of `task`, or raise RenderError (a RuntimeError) saying what to install.
+
+    Returns the frame [H, W, 3]."""
     env = make_render_env(task)
     try:
         env.reset(seed=0)
