@@ -77,7 +77,10 @@ def read_buffer(path: str | os.PathLike, expected_keys: set[str]) -> tuple[dict,
     if not path.is_file():
         raise ReplayBufferError(f"the replay buffer {path} is missing; {RESUME_HELP}")
     try:
-        with np.load(path, allow_pickle=False) as data:
+        data = np.load(path, allow_pickle=False)
+        if not isinstance(data, np.lib.npyio.NpzFile):  # a bare .npy array
+            raise ValueError("not an .npz archive")
+        with data:
             arrays = {k: data[k] for k in data.files}
     except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError) as error:
         raise ReplayBufferError(

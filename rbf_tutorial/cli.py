@@ -15,7 +15,7 @@ from pathlib import Path
 
 from .config import SCALES
 from .envs import TASKS
-from .errors import RBFTutorialError
+from .errors import ConfigError, RBFTutorialError
 from .presets import preset
 from .rbfdqn import RBFDQN
 from .render import render_rollout
@@ -34,13 +34,18 @@ def _positive_int(text: str) -> int:
 
 
 def _parser() -> argparse.ArgumentParser:
+    # --debug before or after the command: the subcommands' copy only sets it when given
     common = argparse.ArgumentParser(add_help=False)
-    common.add_argument("--debug", action="store_true", help="print the full traceback of any error")
-    parser = argparse.ArgumentParser(
-        prog="python -m rbf_tutorial",
-        description="Train, evaluate and render Rainbow RBF-DQN agents.",
-        parents=[common],
+    common.add_argument(
+        "--debug",
+        action="store_true",
+        default=argparse.SUPPRESS,
+        help="print the full traceback of any error",
     )
+    parser = argparse.ArgumentParser(
+        prog="python -m rbf_tutorial", description="Train, evaluate and render Rainbow RBF-DQN agents."
+    )
+    parser.add_argument("--debug", action="store_true", help="print the full traceback of any error")
     sub = parser.add_subparsers(dest="command", required=True)
 
     train = sub.add_parser(
@@ -99,6 +104,59 @@ def _parser() -> argparse.ArgumentParser:
     render.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
     render.add_argument("--max-steps", type=_positive_int, default=1000, help="at most this many steps")
     render.add_argument("--device", default="auto")
+
+    sweep = sub.add_parser(
+        "sweep",
+        parents=[common],
+        help="run a grid of tasks x variants x overrides x seeds on Ray Tune",
+        description="Run every (task, variant, overrides, seed) of a grid as a normal training run under "
+        "OUT/runs/, two trials side by side on a 2-core machine (one CPU and one torch thread each), or on "
+        "a Ray cluster with --address. The grid comes from the flags or from a sweep file (TOML or JSON).",
+    )
+    sweep.add_argument("file", nargs="?", help="a sweep file (.toml or .json), instead of the grid flags")
+    sweep.add_argument("--out", required=True, help="the sweep folder")
+    sweep.add_argument("--tasks", nargs="+", help="preset tasks")
+    sweep.add_argument("--variants", nargs="+", help="variants")
+    sweep.add_argument("--seeds", nargs="+", type=int, help="seeds")
+    sweep.add_argument("--scale", default=None, choices=SCALES, help="preset scale (default cpu)")
+    sweep.add_argument(
+        "--steps", type=_positive_int, default=None, help="steps per run (default: the presets')"
+    )
+    sweep.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE[,VALUE]",
+        help="a Config field and the values to try (JSON values; commas separate them); repeatable",
+    )
+    sweep.add_argument("--resume", action="store_true", help="finish the sweep in --out (same grid)")
+    sweep.add_argument(
+        "--cpus-per-trial", type=_positive_int, default=1, help="CPUs and torch threads per trial"
+    )
+    sweep.add_argument(
+        "--address", default=None, help="a Ray cluster to run on (default $RAY_ADDRESS, else local)"
+    )
+    sweep.add_argument(
+        "--num-cpus", type=_positive_int, default=None, help="CPUs of a local Ray (default all)"
+    )
+    sweep.add_argument("--final-episodes", type=_positive_int, default=None, help="final evaluation episodes")
+    sweep.add_argument("--video", action="store_true", help="render each run's rollout video")
+    sweep.add_argument("--threshold", type=float, default=None, help="the report's return threshold")
+    sweep.add_argument("--compare", nargs=2, default=None, metavar=("A", "B"), help="the report's P(A > B)")
+
+    report = sub.add_parser(
+        "report",
+        parents=[common],
+        help="tables and figures of a sweep (IQM and bootstrap intervals, curves)",
+        description="Per (task, variant): final return as IQM with a bootstrap 95%% interval and mean "
+        "+- 95%% interval, steps and seconds to --threshold, P(A > B) for --compare A B, learning curves "
+        "against steps and against training seconds. Writes FOLDER/report/.",
+    )
+    report.add_argument("folder", help="a sweep folder (or any folder of run directories)")
+    report.add_argument(
+        "--threshold", type=float, default=None, help="return threshold (default: the sweep's)"
+    )
+    report.add_argument("--compare", nargs=2, default=None, metavar=("A", "B"), help="variants to compare")
 
     summary = sub.add_parser(
         "summarize",
@@ -175,7 +233,81 @@ def cmd_summarize(args) -> int:
     return 0
 
 
-COMMANDS = {"train": cmd_train, "evaluate": cmd_evaluate, "render": cmd_render, "summarize": cmd_summarize}
+def cmd_sweep(args) -> int:
+    from .sweep import Sweep, main_command, parse_overrides, run_sweep
+
+    flags = {"tasks": args.tasks, "variants": args.variants, "seeds": args.seeds}
+    options = {
+        "scale": args.scale,
+        "steps": args.steps,
+        "final_episodes": args.final_episodes,
+        "threshold": args.threshold,
+        "compare": args.compare,
+    }
+    if args.file:
+        if any(flags.values()) or args.set:
+            raise ConfigError(
+                "give the grid either as a sweep file or as --tasks/--variants/--seeds/--set, not both"
+            )
+        sweep = Sweep.from_file(args.file)
+        if any(v is not None for v in options.values()) or args.video:
+            changes = {k: v for k, v in options.items() if v is not None} | (
+                {"video": True} if args.video else {}
+            )
+            sweep = Sweep.from_dict(sweep.to_dict() | changes)
+    else:
+        missing = [f"--{k}" for k, v in flags.items() if not v]
+        if missing:
+            raise ConfigError(f"the grid needs {', '.join(missing)} (or a sweep file)")
+        sweep = Sweep(
+            **flags,
+            overrides=parse_overrides(args.set),
+            video=args.video,
+            **{k: v for k, v in options.items() if v is not None},
+        )
+    trials = sweep.trials()
+    print(
+        f"sweep of {len(trials)} trials -> {args.out} ({args.cpus_per_trial} CPU and torch thread per trial)"
+    )
+    rows = run_sweep(
+        sweep,
+        args.out,
+        resume=args.resume,
+        cpus_per_trial=args.cpus_per_trial,
+        address=args.address,
+        num_cpus=args.num_cpus,
+        command=main_command(),
+    )
+    counts = {
+        status: sum(r["status"] == status for r in rows) for status in ("finished", "errored", "unfinished")
+    }
+    print(
+        ", ".join(f"{n} {status}" for status, n in counts.items())
+        + f"; table: {Path(args.out) / 'trials.csv'}"
+    )
+    for row in rows:
+        if row["status"] == "errored":
+            print(f"  {row['name']}: {row['error']}")
+    return 0 if counts["finished"] == len(rows) else 1
+
+
+def cmd_report(args) -> int:
+    from .report import build_report
+
+    result = build_report(args.folder, threshold=args.threshold, compare=args.compare)
+    print((result["folder"] / "summary.md").read_text())
+    print(f"wrote {result['folder']}")
+    return 0
+
+
+COMMANDS = {
+    "train": cmd_train,
+    "evaluate": cmd_evaluate,
+    "render": cmd_render,
+    "summarize": cmd_summarize,
+    "sweep": cmd_sweep,
+    "report": cmd_report,
+}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -138,16 +138,34 @@ class Config:
     """Free-form notes (why a value was chosen); never read by the agent."""
 
     def __post_init__(self) -> None:
-        self.value_hidden = tuple(int(h) for h in self.value_hidden)
-        self.location_hidden = tuple(int(h) for h in self.location_hidden)
+        for name in ("value_hidden", "location_hidden"):  # lists (from JSON) become tuples
+            widths = getattr(self, name)
+            if isinstance(widths, list):
+                setattr(self, name, tuple(widths))
         self.validate()
 
     def validate(self) -> None:
-        """Raise ValueError naming the first invalid field and what is accepted."""
+        """Raise ConfigError naming the first invalid field and what is accepted."""
 
         def need(ok: bool, name: str, accepted: str) -> None:
             if not ok:
                 raise ConfigError(f"Config.{name}={getattr(self, name)!r} is invalid: expected {accepted}")
+
+        def integer(x) -> bool:
+            return isinstance(x, int) and not isinstance(x, bool)
+
+        def number(x) -> bool:
+            return isinstance(x, (int, float)) and not isinstance(x, bool) and x == x  # not NaN
+
+        def within(name: str, low: float, high: float, closed_low=True, closed_high=True, what="a number"):
+            x = getattr(self, name)
+            ok = (
+                number(x)
+                and (low <= x if closed_low else low < x)
+                and (x <= high if closed_high else x < high)
+            )
+            interval = f"{'[' if closed_low else '('}{low:g}, {high:g}{']' if closed_high else ')'}"
+            need(ok, name, f"{what} in {interval}")
 
         positive_ints = [
             "total_steps",
@@ -163,34 +181,38 @@ class Config:
             "checkpoint_every",
         ]
         for name in positive_ints:
-            value = getattr(self, name)
-            need(
-                isinstance(value, int) and not isinstance(value, bool) and value > 0,
-                name,
-                "a positive integer",
-            )
+            need(integer(getattr(self, name)) and getattr(self, name) > 0, name, "a positive integer")
+        need(
+            integer(self.learning_starts) and self.learning_starts >= 0,
+            "learning_starts",
+            "a non-negative integer",
+        )
         for name in ["beta", "lr", "lr_location", "reward_clip", "epsilon_exponent", "kappa", "noisy_sigma0"]:
-            value = getattr(self, name)
-            need(isinstance(value, (int, float)) and value > 0 and value == value, name, "a positive number")
-        need(0.0 <= self.gamma <= 1.0, "gamma", "a number in [0, 1]")
-        need(0.0 < self.tau <= 1.0, "tau", "a number in (0, 1]")
-        need(0.0 <= self.location_dropout < 1.0, "location_dropout", "a probability in [0, 1)")
-        need(self.gaussian_sigma >= 0, "gaussian_sigma", "a non-negative number")
-        need(0.0 <= self.per_alpha <= 1.0, "per_alpha", "a number in [0, 1]")
-        need(0.0 <= self.per_beta_start <= 1.0, "per_beta_start", "a number in [0, 1]")
-        need(0.0 <= self.per_beta_end <= 1.0, "per_beta_end", "a number in [0, 1]")
-        need(self.per_eps > 0, "per_eps", "a positive number")
-        need(self.grad_clip is None or self.grad_clip > 0, "grad_clip", "None or a positive number")
+            need(number(getattr(self, name)) and getattr(self, name) > 0, name, "a positive number")
+        within("gamma", 0.0, 1.0)
+        within("tau", 0.0, 1.0, closed_low=False)
+        within("location_dropout", 0.0, 1.0, closed_high=False, what="a probability")
+        within("per_alpha", 0.0, 1.0)
+        within("per_beta_start", 0.0, 1.0)
+        within("per_beta_end", 0.0, 1.0)
         need(
-            all(h > 0 for h in self.value_hidden) and len(self.value_hidden) > 0,
-            "value_hidden",
-            "a non-empty tuple of positive widths",
+            number(self.gaussian_sigma) and self.gaussian_sigma >= 0,
+            "gaussian_sigma",
+            "a non-negative number",
         )
+        need(number(self.per_eps) and self.per_eps > 0, "per_eps", "a positive number")
         need(
-            all(h > 0 for h in self.location_hidden) and len(self.location_hidden) > 0,
-            "location_hidden",
-            "a non-empty tuple of positive widths",
+            self.grad_clip is None or (number(self.grad_clip) and self.grad_clip > 0),
+            "grad_clip",
+            "None or a positive number",
         )
+        for name in ("value_hidden", "location_hidden"):
+            widths = getattr(self, name)
+            need(
+                isinstance(widths, tuple) and len(widths) > 0 and all(integer(h) and h > 0 for h in widths),
+                name,
+                "a non-empty tuple of positive widths",
+            )
         need(self.dueling_operator in DUELING_OPERATORS, "dueling_operator", f"one of {DUELING_OPERATORS}")
         need(self.td_loss in TD_LOSSES, "td_loss", f"one of {TD_LOSSES}")
         need(
@@ -200,14 +222,15 @@ class Config:
         )
         need(self.exploration in EXPLORATIONS, "exploration", f"one of {EXPLORATIONS}")
         need(self.batch_size <= self.buffer_size, "batch_size", f"at most buffer_size={self.buffer_size}")
-        need(self.learning_starts >= 0, "learning_starts", "a non-negative integer")
         need(isinstance(self.task, str) and self.task != "", "task", "a Gymnasium environment id")
         need(
             self.kernel_block_elements is None
-            or (isinstance(self.kernel_block_elements, int) and self.kernel_block_elements > 0),
+            or (integer(self.kernel_block_elements) and self.kernel_block_elements > 0),
             "kernel_block_elements",
             "None or a positive integer",
         )
+        for name in ("double", "dueling", "per", "distributional", "noisy", "fused_adam", "fast_dropout"):
+            need(isinstance(getattr(self, name), bool), name, "True or False")
         need(self.scale in (*SCALES, CUSTOM), "scale", f"one of {(*SCALES, CUSTOM)}")
         need(isinstance(self.variant, str), "variant", "a variant name, or '' to name the switches")
         self._check_variant()

@@ -62,7 +62,9 @@ def make_env(task: str | gym.Env, render_mode: str | None = None, **kwargs) -> g
     else:
         if not isinstance(task, str):
             raise ConfigError(f"env must be a Gymnasium id or a gymnasium.Env, got {type(task).__name__}")
-        env = _make(task, render_mode=render_mode, **kwargs)
+        if render_mode is not None:  # not passed otherwise: some environments take no render_mode
+            kwargs["render_mode"] = render_mode
+        env = _make(task, **kwargs)
     try:
         check_env(env)
     except ValueError:

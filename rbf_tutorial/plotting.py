@@ -13,14 +13,18 @@ import numpy as np
 
 
 def mean_and_ci(curves: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """curves: [K_i, 2] arrays of (step, return) -> (steps, mean, 95% half-width) on common steps."""
+    """curves: [K_i, 2] arrays of (step, return) -> (steps, mean, 95% half-width) on common steps.
+
+    The half-width is Student's t: t_{0.975, n-1} * std / sqrt(n) over the n seeds (0 for one seed)."""
     length = min(len(c) for c in curves)
     steps = curves[0][:length, 0]
     values = np.stack([c[:length, 1] for c in curves])
     mean = values.mean(0)
     if len(curves) < 2:
         return steps, mean, np.zeros_like(mean)
-    half = 1.96 * values.std(0, ddof=1) / np.sqrt(len(curves))
+    from scipy.stats import t
+
+    half = t.ppf(0.975, len(curves) - 1) * values.std(0, ddof=1) / np.sqrt(len(curves))
     return steps, mean, half
 
 

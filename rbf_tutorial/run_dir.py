@@ -56,6 +56,8 @@ EPISODE_FIELDS = [
     "wall_seconds",
 ]
 """episodes.csv: loss is the mean over the episode's updates (nan before the first update)."""
+INTEGER_FIELDS = {"step", "episode", "length", "episodes"}
+"""Columns of the two logs that hold integers (read_csv reads every column as a float)."""
 
 
 # ---------------------------------------------------------------------- files
@@ -121,12 +123,13 @@ class RunDirectory:
         return f"RunDirectory({str(self.root)!r})"
 
     def start(self, config: Config, info: dict, resume: bool) -> None:
-        """Create the directory of a run. Starting a new run where one exists is an error unless
-        resume (with resume and no checkpoint yet, the run starts from scratch)."""
-        if not resume and self.last.exists():
+        """Create the directory of a run. Starting a new run where one exists (its config.json) is
+        an error unless resume (with resume and no checkpoint yet, the run starts from scratch)."""
+        if not resume and (self.last.exists() or self.config_json.exists()):
+            what = "checkpoints/last.pt" if self.last.exists() else "config.json, no checkpoint yet"
             raise RunDirectoryError(
-                f"{self.root} already holds a run (checkpoints/last.pt); resume it with "
-                "--resume (resume=True) or choose another --out directory"
+                f"{self.root} already holds a run ({what}); resume it with --resume (resume=True) "
+                "or choose another --out directory"
             )
         self.checkpoints.mkdir(parents=True, exist_ok=True)
         write_json(self.config_json, config.to_dict())
@@ -135,8 +138,12 @@ class RunDirectory:
 
     def load_logs(self, up_to_step: int) -> None:
         """Keep the rows logged up to the checkpoint's step; the resumed run redoes the rest."""
-        self.evaluations = [r for r in read_csv(self.evaluations_csv) if r["step"] <= up_to_step]
-        self.episodes = [r for r in read_csv(self.episodes_csv) if r["step"] <= up_to_step]
+
+        def kept(path: Path) -> list[dict]:
+            rows = [r for r in read_csv(path) if r["step"] <= up_to_step]
+            return [{k: int(v) if k in INTEGER_FIELDS else v for k, v in r.items()} for r in rows]
+
+        self.evaluations, self.episodes = kept(self.evaluations_csv), kept(self.episodes_csv)
 
     def flush(self) -> None:
         write_csv(self.evaluations_csv, EVAL_FIELDS, self.evaluations)

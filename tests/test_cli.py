@@ -7,8 +7,11 @@ import sys
 import mediapy
 import pytest
 
+import rbf_tutorial.cli as cli
+from rbf_tutorial import RBFDQN, preset
 from rbf_tutorial.cli import main
 from rbf_tutorial.envs import TASKS
+from rbf_tutorial.run_dir import EVAL_FIELDS, RunDirectory, write_csv, write_json
 
 
 @pytest.mark.parametrize("task", TASKS)
@@ -74,7 +77,130 @@ def test_errors_are_one_readable_line(argv, match):
     assert "Traceback" not in proc.stderr
 
 
-def test_help_on_each_command():
-    for argv in (["--help"], ["train", "--help"], ["evaluate", "--help"], ["render", "--help"]):
-        proc = subprocess.run([sys.executable, "-m", "rbf_tutorial", *argv], capture_output=True, text=True)
-        assert proc.returncode == 0 and "usage:" in proc.stdout
+def test_help_on_each_command(capsys):
+    proc = subprocess.run([sys.executable, "-m", "rbf_tutorial", "--help"], capture_output=True, text=True)
+    assert proc.returncode == 0 and "usage:" in proc.stdout
+    for argv in (["train", "--help"], ["evaluate", "--help"], ["render", "--help"], ["summarize", "--help"]):
+        with pytest.raises(SystemExit) as info:
+            main(argv)
+        out = capsys.readouterr().out
+        assert info.value.code == 0 and out.startswith(f"usage: python -m rbf_tutorial {argv[0]}"), out
+        assert "--debug" in out
+
+
+# ---------------------------------------------------------------------- errors: expected and not
+def test_an_unexpected_error_keeps_its_traceback(monkeypatch, capsys):
+    def broken(args):
+        raise RuntimeError("shape mismatch")
+
+    monkeypatch.setitem(cli.COMMANDS, "evaluate", broken)
+    with pytest.raises(RuntimeError, match="shape mismatch"):
+        main(["evaluate", "whatever.pt"])
+    assert "error:" not in capsys.readouterr().err  # not dressed up as a user error
+
+
+def test_an_unexpected_error_in_a_subprocess_prints_a_traceback_and_exits_1():
+    code = (
+        "import rbf_tutorial.cli as c; c.COMMANDS['summarize'] = lambda a: 1 / 0; "
+        "raise SystemExit(c.main(['summarize', 'x']))"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode == 1
+    assert "Traceback" in proc.stderr and "ZeroDivisionError" in proc.stderr
+    assert not any(line.startswith("error:") for line in proc.stderr.splitlines())
+
+
+@pytest.mark.parametrize(
+    "error,code,expected",
+    [
+        (
+            PermissionError("[Errno 13] Permission denied: 'runs'"),
+            2,
+            "error: [Errno 13] Permission denied: 'runs'",
+        ),
+        (
+            KeyboardInterrupt(),
+            130,
+            "interrupted: the last checkpoint and logs are kept; continue with --resume",
+        ),
+    ],
+)
+def test_permission_errors_and_interrupts_are_one_line(monkeypatch, capsys, error, code, expected):
+    def raising(args):
+        raise error
+
+    monkeypatch.setitem(cli.COMMANDS, "summarize", raising)
+    assert main(["summarize", "x"]) == code
+    lines = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert lines == [expected]
+
+
+def test_debug_prints_the_traceback_and_the_error_line(tmp_path, capsys):
+    missing = tmp_path / "missing.pt"
+    assert main(["evaluate", str(missing), "--debug"]) == 2
+    lines = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert lines[0] == "Traceback (most recent call last):"
+    assert any("CheckpointError: no checkpoint at" in line for line in lines)
+    assert lines[-1] == f"error: no checkpoint at {missing}"
+
+
+def test_debug_before_the_command_prints_the_traceback(tmp_path, capsys):
+    assert main(["--debug", "evaluate", str(tmp_path / "missing.pt")]) == 2
+    assert "Traceback (most recent call last):" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "argv,names",
+    [
+        (["train", "--steps", "0"], "argument --steps: expected a positive integer, got '0'"),
+        (["train", "--steps", "ten"], "argument --steps: expected a positive integer, got 'ten'"),
+        (["train", "--final-episodes", "0"], "argument --final-episodes: expected a positive integer"),
+        (["evaluate", "x.pt", "--episodes", "-3"], "argument --episodes: expected a positive integer"),
+        (["render", "x.pt", "--max-steps", "0"], "argument --max-steps: expected a positive integer"),
+        (["train", "--scale", "huge"], "argument --scale: invalid choice: 'huge'"),
+    ],
+)
+def test_bad_numbers_are_argparse_errors(argv, names, capsys):
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert names in err and err.startswith("usage:"), err
+
+
+def test_evaluate_reports_variant_and_scale(tmp_path, capsys):
+    from toy_envs import TargetReach, toy_config
+
+    agent = RBFDQN(toy_config("dist_double"), TargetReach(), seed=3)
+    path = agent.save(tmp_path / "agent.pt")
+    capsys.readouterr()
+    assert main(["evaluate", str(path), "--episodes", "2", "--seed", "5"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result == {
+        "checkpoint": str(path),
+        "task": "TargetReach-v0",
+        "variant": "dist_double",
+        "scale": "quick",
+        "steps": 0,
+        "episodes": 2,
+        "mean_return": float(agent.evaluate(2, seed=5).mean()),
+        "std_return": float(agent.evaluate(2, seed=5).std()),
+    }
+
+
+def test_summarize_prints_the_table_and_writes_it(tmp_path, capsys):
+    run = RunDirectory(tmp_path / "runs" / "a")
+    write_json(run.config_json, preset("Pendulum-v1", "vanilla", "cpu").to_dict())
+    write_csv(
+        run.evaluations_csv,
+        EVAL_FIELDS,
+        [dict.fromkeys(EVAL_FIELDS, 0) | {"step": 2000, "mean_return": -150}],
+    )
+    assert main(["summarize", str(tmp_path / "runs"), "--threshold", "-160"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith("run | task | variant | scale") and "step_to_-160" in out[0]
+    assert out[1].startswith("a | Pendulum-v1 | vanilla | cpu")
+    assert out[-1] == f"wrote {tmp_path / 'runs' / 'summary.csv'}"
+    assert (tmp_path / "runs" / "summary.csv").is_file()
+    assert main(["summarize", str(tmp_path / "empty")]) == 2
+    assert capsys.readouterr().err.startswith("error: no run directories")

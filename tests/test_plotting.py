@@ -11,7 +11,8 @@ def test_mean_and_ci_against_the_formula():
     steps, mean, half = mean_and_ci([a, b])
     np.testing.assert_array_equal(steps, [1, 2])
     np.testing.assert_allclose(mean, [2.0, 4.0])
-    np.testing.assert_allclose(half, 1.96 * np.std([1.0, 3.0], ddof=1) / np.sqrt(2))
+    # Student's t with 1 degree of freedom: t_0.975 = 12.706
+    np.testing.assert_allclose(half, 12.706204736 * np.std([1.0, 3.0], ddof=1) / np.sqrt(2))
 
 
 def test_learning_curve_png_leaves_the_backend_alone(tmp_path):

@@ -10,7 +10,8 @@ class TargetReach(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, nan_after: int | None = None):
+    def __init__(self, nan_after: int | None = None, render_mode: str | None = None):
+        self.render_mode = render_mode  # Gymnasium's make passes it; TargetReach draws nothing
         self.observation_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.action_space = spaces.Box(np.array([-3.0, 0.0], np.float32), np.array([-1.0, 5.0], np.float32))
         self.nan_after, self.total_steps = nan_after, 0
@@ -66,3 +67,49 @@ class MultiDiscreteActions(TargetReach):
 
 
 gym.register("TargetReach-v0", entry_point=TargetReach)
+
+
+# ---------------------------------------------------------------------- shared test helpers
+def toy_config(variant: str | None = None, **changes):
+    """The quick rainbow preset cut down for TargetReach: 200 steps, evaluations every 100 steps,
+    checkpoints every 40, 20-step episodes, 3 evaluation episodes. variant: switch the Rainbow
+    components as that name does (and name the config after them)."""
+    import dataclasses
+
+    from rbf_tutorial import preset
+    from rbf_tutorial.variants import variant_switches
+
+    base = preset("Pendulum-v1", "rainbow", "quick")
+    fields = dict(
+        task="TargetReach-v0",
+        total_steps=200,
+        eval_every=100,
+        checkpoint_every=40,
+        steps_per_episode=20,
+        eval_episodes=3,
+    )
+    if variant is not None:
+        fields.update(variant_switches(variant), variant=variant)
+    fields.update(changes)
+    return dataclasses.replace(base, **fields)
+
+
+def read_rows(path):
+    """A CSV file's rows as dicts of strings (as written)."""
+    import csv
+
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def files_under(root):
+    """The files of a run directory, relative to it; TensorBoard's event files count as 'tensorboard/'."""
+    from pathlib import Path
+
+    root = Path(root)
+    names = set()
+    for path in root.rglob("*"):
+        if path.is_file():
+            rel = path.relative_to(root)
+            names.add("tensorboard/" if rel.parts[0] == "tensorboard" else rel.as_posix())
+    return names

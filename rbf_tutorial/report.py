@@ -1,0 +1,258 @@
+"""The report of a sweep (or of any folder of run directories): the tables and figures a paper prints.
+
+    python -m rbf_tutorial report SWEEP_DIR [--threshold -200] [--compare rainbow vanilla]
+
+Per (task, variant, overrides), over the seeds: the final return (each run's final greedy
+evaluation) as an interquartile mean with a bootstrap 95% interval and as a mean with a Student-t
+95% interval; with a threshold, how many seeds reached it and the median steps and training seconds
+(evaluations excluded) of the first evaluation at or above it; with two variants to compare,
+P(A > B) per task and over tasks, with a stratified bootstrap interval. Writes SWEEP_DIR/report/:
+summary.csv, summary.md, comparison.csv (with --compare), and curves_TASK.png (mean and 95% band
+against environment steps and against training seconds).
+"""
+
+from __future__ import annotations
+
+import os
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from .errors import RunDirectoryError
+from .plotting import plot_learning_curves
+from .run_dir import Run, read_json, read_run, write_csv
+from .stats import mean_interval, probability_of_improvement_interval, stratified_interval
+
+SUMMARY_FIELDS = [
+    "task",
+    "variant",
+    "overrides",
+    "seeds",
+    "final_iqm",
+    "iqm_low",
+    "iqm_high",
+    "final_mean",
+    "mean_low",
+    "mean_high",
+    "train_seconds",
+]
+THRESHOLD_FIELDS = ["reached", "median_steps_to_threshold", "median_seconds_to_threshold"]
+
+
+def find_runs(folder: str | os.PathLike) -> list[tuple[Run, str]]:
+    """(run, overrides label) for every finished run directory in folder (a sweep's runs/ or the
+    folder itself)."""
+    folder = Path(folder)
+    root = folder / "runs" if (folder / "runs").is_dir() else folder
+    labels = {row["name"]: row["overrides"] for row in _read_text_csv(folder / "trials.csv")}
+    runs = []
+    for config in sorted(root.glob("*/config.json")):
+        run = read_run(config.parent)
+        if run.final is not None:
+            runs.append((run, labels.get(config.parent.name, "{}")))
+    if not runs:
+        raise RunDirectoryError(f"no finished run directories (with final_evaluation.json) under {root}")
+    return runs
+
+
+def _read_text_csv(path: Path) -> list[dict]:
+    import csv
+
+    if not path.is_file():
+        return []
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def first_crossing(run: Run, threshold: float) -> tuple[float, float]:
+    """(step, training seconds) of the first evaluation at or above threshold; nan if none."""
+    for row in run.evaluations:
+        if row["mean_return"] >= threshold:
+            return row["step"], row["train_seconds"]
+    return float("nan"), float("nan")
+
+
+def build_report(
+    folder: str | os.PathLike,
+    threshold: float | None = None,
+    compare: list[str] | None = None,
+    n_resamples: int = 2000,
+) -> dict:
+    """Compute the report of folder and write it to folder/report/; returns its tables and paths."""
+    folder = Path(folder)
+    grid = (read_json(folder / "sweep.json") or {}).get("grid", {})
+    threshold = grid.get("threshold") if threshold is None else threshold
+    compare = grid.get("compare") if compare is None else compare
+    groups: dict[tuple, list[Run]] = defaultdict(list)
+    for run, label in find_runs(folder):
+        groups[(run.config.task, run.config.variant, label)].append(run)
+
+    rows = []
+    for (task, variant, label), runs in groups.items():
+        finals = [r.final["final_mean_return"] for r in runs]
+        iqm = stratified_interval(finals, n_resamples=n_resamples)
+        mean = mean_interval(finals)
+        row = {
+            "task": task,
+            "variant": variant,
+            "overrides": label,
+            "seeds": len(runs),
+            "final_iqm": iqm.value,
+            "iqm_low": iqm.low,
+            "iqm_high": iqm.high,
+            "final_mean": mean.value,
+            "mean_low": mean.low,
+            "mean_high": mean.high,
+            "train_seconds": float(
+                np.mean([r.final["train_seconds"] - r.final.get("eval_seconds", 0) for r in runs])
+            ),
+        }
+        if threshold is not None:
+            crossings = np.array([first_crossing(r, threshold) for r in runs])
+            reached = ~np.isnan(crossings[:, 0])
+            row["reached"] = f"{int(reached.sum())}/{len(runs)}"
+            row["median_steps_to_threshold"] = (
+                float(np.median(crossings[reached, 0])) if reached.any() else ""
+            )
+            row["median_seconds_to_threshold"] = (
+                float(np.median(crossings[reached, 1])) if reached.any() else ""
+            )
+        rows.append(row)
+
+    out = folder / "report"
+    out.mkdir(exist_ok=True)
+    fields = SUMMARY_FIELDS + (THRESHOLD_FIELDS if threshold is not None else [])
+    write_csv(out / "summary.csv", fields, rows)
+    comparison = _compare(groups, compare, n_resamples) if compare else []
+    if comparison:
+        write_csv(out / "comparison.csv", list(comparison[0]), comparison)
+    figures = [_curves(task, groups, out, threshold) for task in dict.fromkeys(k[0] for k in groups)]
+    (out / "summary.md").write_text(_markdown(folder, rows, comparison, threshold, compare, figures))
+    return {"rows": rows, "comparison": comparison, "folder": out, "figures": figures}
+
+
+def _compare(groups: dict, compare: list[str], n_resamples: int) -> list[dict]:
+    a_name, b_name = compare
+    by_task: dict[str, dict[str, list[float]]] = defaultdict(dict)
+    for (task, variant, label), runs in groups.items():
+        if variant in compare and label == "{}":
+            by_task[task][variant] = [r.final["final_mean_return"] for r in runs]
+    tasks = [t for t, v in by_task.items() if a_name in v and b_name in v]
+    if not tasks:
+        raise RunDirectoryError(f"no task has finished runs of both {a_name!r} and {b_name!r} to compare")
+    rows = []
+    for task in [*tasks, "all tasks"]:
+        chosen = tasks if task == "all tasks" else [task]
+        poi = probability_of_improvement_interval(
+            {t: by_task[t][a_name] for t in chosen},
+            {t: by_task[t][b_name] for t in chosen},
+            n_resamples=n_resamples,
+        )
+        rows.append(
+            {
+                "task": task,
+                "a": a_name,
+                "b": b_name,
+                "p_a_beats_b": poi.value,
+                "low": poi.low,
+                "high": poi.high,
+            }
+        )
+    return rows
+
+
+def _interpolated(runs: list[Run], key: str, points: int = 60) -> list[np.ndarray]:
+    """Each run's (x, return) curve on a common x grid: steps as evaluated, or seconds interpolated."""
+    if key == "step":
+        return [run.curve for run in runs]
+    curves = [np.array([[r[key], r["mean_return"]] for r in run.evaluations]) for run in runs]
+    start = max(c[0, 0] for c in curves)
+    end = min(c[-1, 0] for c in curves)
+    grid = np.linspace(start, end, points) if end > start else np.array([end])
+    return [np.stack([grid, np.interp(grid, c[:, 0], c[:, 1])], axis=1) for c in curves]
+
+
+def _curves(task: str, groups: dict, out: Path, threshold: float | None) -> Path:
+    from matplotlib.figure import Figure  # no pyplot: leaves a notebook's backend alone
+
+    fig = Figure(figsize=(12, 4.2))
+    axes = fig.subplots(1, 2)
+    for ax, key, xlabel in zip(axes, ("step", "train_seconds"), ("environment steps", "training seconds")):
+        curves = {
+            f"{variant}{'' if label == '{}' else ' ' + label}": _interpolated(runs, key)
+            for (t, variant, label), runs in groups.items()
+            if t == task
+        }
+        plot_learning_curves(curves, title=f"{task}: against {xlabel}", ax=ax, threshold=threshold)
+        ax.set_xlabel(xlabel)
+    fig.tight_layout()
+    path = out / f"curves_{task}.png"
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def _markdown(folder, rows, comparison, threshold, compare, figures) -> str:
+    lines = [f"# Report of {folder.name}", ""]
+    lines.append(
+        "Final return: each seed's final greedy evaluation; interquartile mean (IQM) with a bootstrap "
+        "95% interval, and mean with a Student-t 95% interval."
+        + (
+            f" Threshold {threshold:g}: seeds that reached it, median steps and training seconds."
+            if threshold is not None
+            else ""
+        )
+    )
+    lines.append("")
+    head = ["task", "variant", "overrides", "seeds", "final IQM [95% CI]", "mean [95% CI]", "train s"]
+    if threshold is not None:
+        head += [f"reached {threshold:g}", "median steps", "median train s"]
+    lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        cells = [
+            r["task"],
+            r["variant"],
+            "" if r["overrides"] == "{}" else r["overrides"],
+            str(r["seeds"]),
+            f"{r['final_iqm']:.1f} [{r['iqm_low']:.1f}, {r['iqm_high']:.1f}]",
+            f"{r['final_mean']:.1f} [{r['mean_low']:.1f}, {r['mean_high']:.1f}]",
+            f"{r['train_seconds']:.0f}",
+        ]
+        if threshold is not None:
+            cells += [
+                r["reached"],
+                _num(r["median_steps_to_threshold"]),
+                _num(r["median_seconds_to_threshold"]),
+            ]
+        lines.append("| " + " | ".join(cells) + " |")
+    if comparison:
+        a, b = compare
+        lines += [
+            "",
+            f"Probability that a run of {a} beats a run of {b} (final return), with a stratified "
+            "bootstrap 95% interval:",
+            "",
+        ]
+        lines += ["| task | P(" + a + " > " + b + ") [95% CI] |", "|---|---|"]
+        lines += [
+            f"| {c['task']} | {c['p_a_beats_b']:.2f} [{c['low']:.2f}, {c['high']:.2f}] |" for c in comparison
+        ]
+    lines += [""] + [f"![{p.stem}]({p.name})" for p in figures] + [""]
+    return "\n".join(lines)
+
+
+def _num(value) -> str:
+    return "" if value == "" else f"{value:.0f}"
+
+
+def load_summary(folder: str | os.PathLike) -> list[dict]:
+    """report/summary.csv of a folder, as written by build_report (numbers as floats)."""
+    rows = _read_text_csv(Path(folder) / "report" / "summary.csv")
+    return [{k: _maybe_float(v) for k, v in row.items()} for row in rows]
+
+
+def _maybe_float(text: str):
+    try:
+        return float(text)
+    except ValueError:
+        return text

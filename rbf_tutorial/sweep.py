@@ -1,0 +1,463 @@
+"""Sweeps: a grid of tasks x variants x config overrides x seeds, run on Ray Tune, resumable.
+
+    python -m rbf_tutorial sweep --tasks Pendulum-v1 --variants vanilla rainbow --seeds 0 1 2 3 4 \
+        --out sweeps/pendulum
+    python -m rbf_tutorial sweep sweeps/pendulum_cpu.toml --out sweeps/pendulum   # the grid from a file
+    python -m rbf_tutorial sweep ... --resume              # after a kill: finish the grid
+    python -m rbf_tutorial sweep ... --address HOST:6379   # the same grid on a Ray cluster
+
+Every trial is a normal training run (`RBFDQN.learn` with a run directory) under SWEEP/runs/; Ray
+Tune only places trials on CPUs (one CPU and one torch thread per trial by default, so a 2-core
+machine runs two side by side) and reports which ones failed. The sweep folder:
+
+    sweep.json     the grid, the command, package versions (a resumed sweep must have the same grid)
+    trials.csv     one row per trial: its run directory, status (finished, errored, unfinished), error
+    runs/NAME/     the run directories (run_dir.py lists their files)
+    tune/          Ray Tune's own records of each invocation
+
+Resuming skips finished trials (their run directory has final_evaluation.json) and continues the
+others from their last checkpoint, so a killed sweep loses at most the steps since each trial's
+last checkpoint and writes no log row twice. A lock file per trial keeps two processes from
+writing one run directory.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import fcntl
+import itertools
+import json
+import logging
+import os
+import platform
+import re
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .config import SCALES, Config
+from .errors import ConfigError, RunDirectoryError
+from .presets import preset
+from .rbfdqn import RBFDQN
+from .run_dir import RunDirectory, read_json, write_csv, write_json
+from .variants import SWITCHES
+
+SWEEP_FORMAT = 1
+TRIAL_FIELDS = [
+    "name",
+    "task",
+    "variant",
+    "scale",
+    "seed",
+    "overrides",
+    "status",
+    "final_mean_return",
+    "error",
+]
+
+
+@dataclass
+class Sweep:
+    """A grid of training runs: every task x variant x combination of overrides x seed."""
+
+    tasks: list[str]
+    variants: list[str]
+    seeds: list[int]
+    scale: str = "cpu"
+    steps: int | None = None
+    """Environment steps per run (None: each preset's total_steps)."""
+    overrides: dict[str, list] = field(default_factory=dict)
+    """Config field -> the values to try; the grid takes every combination."""
+    final_episodes: int = 100
+    """Greedy episodes of each run's final evaluation."""
+    video: bool = False
+    """Render a rollout video at the end of each run."""
+    threshold: float | None = None
+    """For the report: the return whose first crossing is timed (steps and seconds)."""
+    compare: list[str] | None = None
+    """For the report: two variants [A, B]; the report gives P(A > B) per task."""
+
+    def __post_init__(self) -> None:
+        self.tasks, self.variants = list(self.tasks), list(self.variants)
+        self.seeds = list(self.seeds)
+        self.overrides = {
+            k: list(v) if isinstance(v, (list, tuple)) else [v] for k, v in self.overrides.items()
+        }
+        self.validate()
+
+    def validate(self) -> None:
+        """ConfigError naming the first problem; builds every trial's Config, so that a bad variant,
+        task, field or value is found before anything runs."""
+        for name in ("tasks", "variants", "seeds"):
+            if not getattr(self, name):
+                raise ConfigError(f"the sweep's {name} list is empty: the grid would have no trials")
+        if any(not isinstance(s, int) or isinstance(s, bool) for s in self.seeds):
+            raise ConfigError(f"seeds must be integers, got {self.seeds}")
+        if len(set(self.seeds)) != len(self.seeds):
+            raise ConfigError(f"seeds repeat: {self.seeds}")
+        if self.scale not in SCALES:
+            raise ConfigError(f"unknown scale {self.scale!r}; expected one of {SCALES}")
+        if self.steps is not None and (not isinstance(self.steps, int) or self.steps <= 0):
+            raise ConfigError(f"steps must be a positive integer or None, got {self.steps!r}")
+        if self.compare is not None and (
+            len(self.compare) != 2 or not set(self.compare) <= set(self.variants)
+        ):
+            raise ConfigError(
+                f"compare must name two of the sweep's variants {self.variants}, got {self.compare}"
+            )
+        known = {f.name for f in dataclasses.fields(Config)} - {"task", "variant", "scale", "extra"}
+        for key, values in self.overrides.items():
+            if key in SWITCHES and key != "n_step":
+                raise ConfigError(
+                    f"--set {key}: components are chosen by the variants (e.g. 'dist_double'), not --set"
+                )
+            if key not in known:
+                raise ConfigError(
+                    f"--set {key}: Config has no field {key!r}; fields that can be set: {sorted(known)}"
+                )
+            if not values:
+                raise ConfigError(f"--set {key}: no values")
+        for trial in self.trials():
+            trial.config()
+
+    def trials(self) -> list[Trial]:
+        keys = sorted(self.overrides)
+        combos = list(itertools.product(*(self.overrides[k] for k in keys)))
+        return [
+            Trial(task, variant, self.scale, seed, dict(zip(keys, combo)), self.steps)
+            for task, variant, combo, seed in itertools.product(self.tasks, self.variants, combos, self.seeds)
+        ]
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Sweep:
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ConfigError(f"unknown sweep keys {unknown}; accepted: {sorted(known)}")
+        missing = sorted({"tasks", "variants", "seeds"} - set(data))
+        if missing:
+            raise ConfigError(f"the sweep needs {missing}")
+        return cls(**data)
+
+    @classmethod
+    def from_file(cls, path: str | os.PathLike) -> Sweep:
+        """A sweep from a TOML or JSON file: the fields of Sweep, with overrides as a [set] table."""
+        path = Path(path)
+        if not path.is_file():
+            raise ConfigError(f"no sweep file at {path}")
+        try:
+            if path.suffix == ".toml":
+                import tomllib
+
+                data = tomllib.loads(path.read_text())
+            elif path.suffix == ".json":
+                data = json.loads(path.read_text())
+            else:
+                raise ConfigError(f"{path}: a sweep file is .toml or .json")
+        except (ValueError, UnicodeDecodeError) as error:  # tomllib.TOMLDecodeError is a ValueError
+            raise ConfigError(f"{path} is not valid {path.suffix[1:].upper()}: {error}") from None
+        if "set" in data:
+            data["overrides"] = data.pop("set")
+        return cls.from_dict(data)
+
+
+@dataclass
+class Trial:
+    """One run of a sweep."""
+
+    task: str
+    variant: str
+    scale: str
+    seed: int
+    overrides: dict[str, Any]
+    steps: int | None = None
+
+    @property
+    def name(self) -> str:
+        parts = [self.task, self.variant, self.scale]
+        parts += [f"{k}={_short(v)}" for k, v in sorted(self.overrides.items())]
+        return "_".join(parts + [f"seed{self.seed}"])
+
+    def config(self) -> Config:
+        config = preset(self.task, self.variant, self.scale)
+        if not self.overrides:
+            return config
+        changes = {k: _typed(k, v, getattr(config, k)) for k, v in self.overrides.items()}
+        return dataclasses.replace(
+            config, **changes, scale="custom" if _changes_size(changes) else config.scale
+        )
+
+
+def _short(value: Any) -> str:
+    text = json.dumps(value, separators=(",", ":")) if not isinstance(value, str) else value
+    return re.sub(r"[^A-Za-z0-9.+\-,]", "", text)
+
+
+def _changes_size(changes: dict) -> bool:
+    # a scale names sizes and budgets: overriding one makes the config a custom scale
+    sizes = {
+        "n_centroids",
+        "value_hidden",
+        "location_hidden",
+        "n_quantiles",
+        "batch_size",
+        "buffer_size",
+        "total_steps",
+    }
+    return bool(sizes & set(changes))
+
+
+def _typed(key: str, value: Any, current: Any) -> Any:
+    """value as the type of the field's current value; ConfigError if it is not of that kind."""
+    kind = type(current)
+    if isinstance(current, bool):
+        ok = isinstance(value, bool)
+    elif isinstance(current, int):
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    elif isinstance(current, float):
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+        value = float(value) if ok else value
+    elif isinstance(current, tuple):
+        ok = isinstance(value, (list, tuple)) and all(isinstance(v, int) for v in value)
+        value = tuple(value) if ok else value
+    elif current is None:  # optional fields (grad_clip, kernel_block_elements): a number or None
+        ok = value is None or (isinstance(value, (int, float)) and not isinstance(value, bool))
+    else:
+        ok = isinstance(value, kind)
+    if not ok:
+        raise ConfigError(f"--set {key}={value!r}: expected a {kind.__name__} like the default {current!r}")
+    return value
+
+
+def parse_overrides(items: Sequence[str]) -> dict[str, list]:
+    """['lr=1e-4,3e-4', 'double=true'] -> {'lr': [1e-4, 3e-4], 'double': [True]}. Values are JSON
+    (numbers, true/false, null, [lists]) or plain strings; commas outside brackets separate values."""
+    out: dict[str, list] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key or not text:
+            raise ConfigError(f"--set {item!r}: expected key=value[,value...]")
+        values = []
+        for part in _split_top_level(text):
+            try:
+                values.append(json.loads(part))
+            except json.JSONDecodeError:
+                values.append(part)
+        out.setdefault(key.strip(), []).extend(values)
+    return out
+
+
+def _split_top_level(text: str) -> list[str]:
+    parts, depth, current = [], 0, ""
+    for char in text:
+        depth += char == "["
+        depth -= char == "]"
+        if char == "," and depth == 0:
+            parts.append(current)
+            current = ""
+        else:
+            current += char
+    return [p.strip() for p in parts + [current] if p.strip()]
+
+
+# ---------------------------------------------------------------------- running
+def versions() -> dict:
+    """Versions of Python and of the packages a run depends on."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {"python": platform.python_version(), "platform": platform.platform()}
+    for name in ("rbf-tutorial", "torch", "gymnasium", "mujoco", "numpy", "ray"):
+        try:
+            out[name] = version(name)
+        except PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def _run_trial(tune_config: dict) -> None:
+    """A Ray Tune function trainable: one normal training run, resumed if it had started."""
+    import torch
+    from ray import tune
+
+    params = tune_config["params"]
+    torch.set_num_threads(params["threads"])
+    trial = Trial(**params["trial"])
+    run = RunDirectory(params["run_dir"])
+    lock_path = Path(params["lock"])
+    lock_path.parent.mkdir(parents=True, exist_ok=True)
+    with open(lock_path, "w") as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise RunDirectoryError(
+                f"another process is writing {run.root} (it holds {lock_path}); stop it before resuming"
+            ) from None
+
+        def report(agent, row):
+            tune.report({k: row[k] for k in ("step", "mean_return", "train_seconds")})
+
+        agent = RBFDQN(trial.config(), seed=trial.seed, device=params["device"])
+        agent.learn(
+            trial.steps or agent.config.total_steps,
+            callback=report,
+            run_dir=run.root,
+            progress_bar=False,
+            resume=True,
+            final_episodes=params["final_episodes"],
+            video=params["video"],
+        )
+
+
+def _init_ray(address: str | None, num_cpus: int | None) -> bool:
+    """Start a small local Ray (no dashboard, a small object store, quiet logs) or connect to the
+    cluster at address (or $RAY_ADDRESS). Returns whether this call started Ray."""
+    import ray
+
+    if ray.is_initialized():
+        return False
+    quiet = dict(log_to_driver=False, logging_level=logging.ERROR, configure_logging=True)
+    address = address or os.environ.get("RAY_ADDRESS")
+    if address:
+        ray.init(address=address, **quiet)
+    else:
+        ray.init(num_cpus=num_cpus, include_dashboard=False, object_store_memory=100 * 2**20, **quiet)
+    return True
+
+
+def run_sweep(
+    sweep: Sweep,
+    folder: str | os.PathLike,
+    resume: bool = False,
+    cpus_per_trial: int = 1,
+    address: str | None = None,
+    num_cpus: int | None = None,
+    device: str = "cpu",
+    command: str | None = None,
+) -> list[dict]:
+    """Run (or, with resume, finish) a sweep into folder; returns the rows of trials.csv.
+
+    cpus_per_trial: CPUs Ray reserves per trial, and the torch threads each trial uses.
+    address: a Ray cluster's address (default $RAY_ADDRESS; none: a local Ray on num_cpus CPUs,
+    default all). A crashed trial is reported in its row and does not stop the others.
+    """
+    if not isinstance(cpus_per_trial, int) or cpus_per_trial <= 0:
+        raise ConfigError(f"cpus_per_trial must be a positive integer, got {cpus_per_trial!r}")
+    folder = Path(folder)
+    record = read_json(folder / "sweep.json")
+    if record is not None and not resume:
+        raise RunDirectoryError(
+            f"{folder} already holds a sweep (sweep.json); finish it with --resume or use another --out"
+        )
+    if record is not None and record.get("grid") != sweep.to_dict():
+        raise RunDirectoryError(
+            f"{folder} holds a sweep of another grid ({record.get('grid')}); resume it with its own "
+            "grid, or run this grid in another folder"
+        )
+    folder.mkdir(parents=True, exist_ok=True)
+    info = {
+        "format": SWEEP_FORMAT,
+        "grid": sweep.to_dict(),
+        "command": command or "rbf_tutorial.sweep.run_sweep (Python)",
+        "versions": versions(),
+        "started": (record or {}).get("started", time.strftime("%Y-%m-%d %H:%M:%S")),
+        "resumed": [
+            *(record or {}).get("resumed", []),
+            *([time.strftime("%Y-%m-%d %H:%M:%S")] if record else []),
+        ],
+        "cpus_per_trial": cpus_per_trial,
+    }
+    write_json(folder / "sweep.json", info)
+
+    trials = sweep.trials()
+    pending = [
+        t for t in trials if not RunDirectory(folder / "runs" / t.name).final_evaluation_json.is_file()
+    ]
+    errors: dict[str, str] = {}
+    if pending:
+        errors = _fit(sweep, folder, pending, cpus_per_trial, address, num_cpus, device)
+    rows = [_trial_row(folder, t, errors.get(t.name)) for t in trials]
+    write_csv(folder / "trials.csv", TRIAL_FIELDS, rows)
+    return rows
+
+
+def _fit(sweep, folder, pending, cpus_per_trial, address, num_cpus, device) -> dict[str, str]:
+    os.environ.setdefault("TUNE_DISABLE_AUTO_CALLBACK_LOGGERS", "1")  # no result files per trial
+    os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")  # with verbose=0: no progress tables
+    started_ray = _init_ray(address, num_cpus)
+    import ray
+    from ray import tune
+
+    logging.getLogger("ray.tune").setLevel(logging.CRITICAL)  # errors are reported in trials.csv
+    params = [
+        {
+            "trial": dataclasses.asdict(t),
+            "run_dir": str((folder / "runs" / t.name).resolve()),
+            "lock": str((folder / "locks" / f"{t.name}.lock").resolve()),
+            "threads": cpus_per_trial,
+            "device": device,
+            "final_episodes": sweep.final_episodes,
+            "video": sweep.video,
+        }
+        for t in pending
+    ]
+    tuner = tune.Tuner(
+        tune.with_resources(_run_trial, {"cpu": cpus_per_trial}),
+        param_space={"params": tune.grid_search(params)},
+        tune_config=tune.TuneConfig(
+            reuse_actors=False, trial_name_creator=_tune_name, trial_dirname_creator=_tune_name
+        ),
+        run_config=tune.RunConfig(
+            name=time.strftime("%Y%m%d-%H%M%S"),
+            storage_path=str((folder / "tune").resolve()),
+            failure_config=tune.FailureConfig(max_failures=0, fail_fast=False),
+            verbose=0,
+        ),
+    )
+    try:
+        results = tuner.fit()
+    finally:
+        if started_ray:
+            ray.shutdown()
+    errors = {}
+    for result in results:
+        if result.error is not None:
+            name = Trial(**result.config["params"]["trial"]).name
+            errors[name] = _error_line(result.error)
+    return errors
+
+
+def _tune_name(tune_trial) -> str:
+    return Trial(**tune_trial.config["params"]["trial"]).name
+
+
+def _error_line(error: BaseException) -> str:
+    cause = getattr(error, "cause", None) or error
+    text = str(cause).strip().splitlines()
+    return f"{type(cause).__name__}: {text[-1] if text else ''}"[:500]
+
+
+def _trial_row(folder: Path, trial: Trial, error: str | None) -> dict:
+    final = read_json(RunDirectory(folder / "runs" / trial.name).final_evaluation_json)
+    status = "finished" if final is not None else "errored" if error else "unfinished"
+    return {
+        "name": trial.name,
+        "task": trial.task,
+        "variant": trial.variant,
+        "scale": trial.scale,
+        "seed": trial.seed,
+        "overrides": json.dumps(trial.overrides, sort_keys=True),
+        "status": status,
+        "final_mean_return": round(final["final_mean_return"], 3) if final else "",
+        "error": error or "",
+    }
+
+
+def main_command() -> str:
+    """The command line that started this process (recorded in sweep.json)."""
+    return " ".join(["python", "-m", "rbf_tutorial", *sys.argv[1:]]) if sys.argv else ""

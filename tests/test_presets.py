@@ -1,0 +1,112 @@
+"""Presets: every task x variant x scale builds a valid Config with the documented sizes (configs only,
+no environments)."""
+
+import dataclasses
+import itertools
+
+import pytest
+
+from rbf_tutorial import Config, ConfigError, preset
+from rbf_tutorial.config import SCALES
+from rbf_tutorial.envs import TASKS
+from rbf_tutorial.presets import CPU_STEPS, PAPER_TASKS
+from rbf_tutorial.variants import SWITCHES, VARIANTS, variant_switches
+
+DEFAULTS = Config()
+# Fields a preset sets from the task, the variant or the scale; every other field keeps its default.
+PER_TASK = {"task", "variant", "scale", "eval_every", "checkpoint_every", "extra", *SWITCHES}
+
+
+def test_presets_cover_the_seven_tasks_at_three_scales():
+    assert tuple(PAPER_TASKS) == TASKS and set(CPU_STEPS) == set(TASKS)
+    assert SCALES == ("paper", "cpu", "quick")
+
+
+@pytest.mark.parametrize("task,scale", list(itertools.product(TASKS, SCALES)))
+def test_every_task_variant_and_scale_builds_a_matching_config(task, scale):
+    for variant in VARIANTS:
+        config = preset(task, variant, scale)
+        assert isinstance(config, Config)
+        config.validate()
+        assert (config.task, config.variant, config.scale) == (task, variant, scale)
+        assert {name: getattr(config, name) for name in SWITCHES} == variant_switches(variant)
+        assert config.batch_size <= config.buffer_size
+        assert Config.from_dict(config.to_dict()) == config
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_paper_scale_is_the_papers_table(task):
+    config = preset(task, "vanilla", "paper")
+    for name, value in PAPER_TASKS[task].items():
+        assert getattr(config, name) == value, name
+    for field in dataclasses.fields(Config):
+        if field.name not in PER_TASK and field.name not in PAPER_TASKS[task]:
+            assert getattr(config, field.name) == getattr(DEFAULTS, field.name), field.name
+    spe = PAPER_TASKS[task]["steps_per_episode"]
+    assert config.eval_every == 10 * spe and config.checkpoint_every == 50 * spe
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_cpu_scale_cuts_sizes_and_steps_but_keeps_rates(task):
+    paper, cpu = preset(task, "rainbow", "paper"), preset(task, "rainbow", "cpu")
+    assert cpu.n_centroids == {100: 50, 500: 100}[paper.n_centroids]
+    assert cpu.value_hidden == (256, 256) and cpu.location_hidden == (256,) and cpu.n_quantiles == 32
+    assert cpu.total_steps == CPU_STEPS[task]
+    assert cpu.buffer_size == min(paper.buffer_size, CPU_STEPS[task]) <= cpu.total_steps
+    for name in (
+        "beta",
+        "lr",
+        "lr_location",
+        "reward_clip",
+        "steps_per_episode",
+        "batch_size",
+        "gamma",
+        "tau",
+    ):
+        assert getattr(cpu, name) == getattr(paper, name), name
+    assert cpu.eval_every == 10 * cpu.steps_per_episode == paper.eval_every
+    assert "sizes" in cpu.extra and "total_steps" in cpu.extra  # why the values were chosen
+
+
+def test_cpu_centroid_cuts_by_task():
+    assert preset("Pendulum-v1", "vanilla", "cpu").n_centroids == 50
+    assert preset("HalfCheetah-v5", "vanilla", "cpu").n_centroids == 100
+    assert preset("Humanoid-v5", "vanilla", "cpu").n_centroids == 100
+    assert preset("Ant-v5", "vanilla", "cpu").buffer_size == 250_000  # the paper's smaller Ant buffer
+    assert preset("Pendulum-v1", "vanilla", "cpu").buffer_size == 10_000
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_quick_scale_runs_in_seconds(task):
+    quick = preset(task, "rainbow", "quick")
+    assert quick.total_steps == 400 and quick.eval_every == 200 and quick.checkpoint_every == 200
+    assert quick.n_centroids == 8 and quick.value_hidden == (32,) and quick.batch_size == 32
+    assert quick.learning_starts == 32 and quick.eval_episodes == 2
+    assert quick.lr == PAPER_TASKS[task]["lr"] and quick.beta == PAPER_TASKS[task]["beta"]
+
+
+def test_preset_variants_beyond_the_named_ones():
+    config = preset("Hopper-v5", "dist_dueling_per_noisy_nstep", "cpu")
+    assert config.variant == "dist_dueling_per_noisy_nstep"
+    assert (config.distributional, config.dueling, config.per, config.noisy, config.n_step) == (
+        True,
+        True,
+        True,
+        True,
+        3,
+    )
+    assert config.double is False
+
+
+@pytest.mark.parametrize(
+    "kwargs,match",
+    [
+        (dict(task="Nope-v0"), r"no preset for task 'Nope-v0'; presets exist for Pendulum-v1, "),
+        (dict(variant="magic"), "unknown variant 'magic'"),
+        (dict(scale="huge"), r"unknown scale 'huge'; expected one of \('paper', 'cpu', 'quick'\)"),
+        (dict(scale="custom"), "unknown scale 'custom'"),  # a Config's scale, not a preset's
+    ],
+)
+def test_bad_preset_arguments_are_named(kwargs, match):
+    with pytest.raises(ConfigError, match=match):
+        preset(**kwargs)

@@ -1,0 +1,291 @@
+"""Sweeps on Ray Tune at quick scale: a 2 x 2 grid, a killed and resumed driver, a cluster address,
+and every bad grid refused before anything runs."""
+
+import csv
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from rbf_tutorial import RBFDQN, ConfigError, RunDirectoryError, preset
+from rbf_tutorial.report import build_report
+from rbf_tutorial.run_dir import read_csv, read_json
+from rbf_tutorial.sweep import Sweep, parse_overrides, run_sweep
+
+GRID = dict(tasks=["Pendulum-v1"], variants=["vanilla", "rainbow"], seeds=[0, 1], scale="quick")
+CLI_GRID = [
+    "--tasks",
+    "Pendulum-v1",
+    "--variants",
+    "vanilla",
+    "rainbow",
+    "--seeds",
+    "0",
+    "1",
+    "--scale",
+    "quick",
+]
+
+
+def sweep_cli(*args, **kwargs) -> subprocess.Popen:
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    return subprocess.Popen(
+        [sys.executable, "-m", "rbf_tutorial", "sweep", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env=env,
+        start_new_session=True,
+        **kwargs,
+    )
+
+
+@pytest.fixture(scope="module")
+def full_sweep(tmp_path_factory):
+    """The uninterrupted 2 x 2 grid, run once for the tests below."""
+    folder = tmp_path_factory.mktemp("sweeps") / "full"
+    rows = run_sweep(
+        Sweep(**GRID, final_episodes=5, threshold=-1500.0, compare=["rainbow", "vanilla"]), folder
+    )
+    return folder, rows
+
+
+def test_a_two_by_two_grid_writes_complete_run_directories_and_a_report(full_sweep):
+    folder, rows = full_sweep
+    assert [r["status"] for r in rows] == ["finished"] * 4, rows
+    names = sorted(p.name for p in (folder / "runs").iterdir())
+    assert names == sorted(f"Pendulum-v1_{v}_quick_seed{s}" for v in ("vanilla", "rainbow") for s in (0, 1))
+    for name in names:
+        run = folder / "runs" / name
+        for file in ("config.json", "run.json", "evaluations.csv", "episodes.csv", "learning_curve.png"):
+            assert (run / file).is_file(), (name, file)
+        assert (run / "checkpoints" / "final.pt").is_file()
+        final = read_json(run / "final_evaluation.json")
+        assert final["steps"] == 400 and final["final_episodes"] == 5
+    record = read_json(folder / "sweep.json")
+    assert record["grid"]["variants"] == ["vanilla", "rainbow"] and record["versions"]["torch"]
+    report = build_report(folder)
+    assert {(r["variant"], r["seeds"]) for r in report["rows"]} == {("vanilla", 2), ("rainbow", 2)}
+    for name in ("summary.csv", "summary.md", "comparison.csv", "curves_Pendulum-v1.png"):
+        assert (folder / "report" / name).is_file(), name
+    vanilla = next(r for r in report["rows"] if r["variant"] == "vanilla")
+    finals = [
+        read_json(folder / "runs" / f"Pendulum-v1_vanilla_quick_seed{s}" / "final_evaluation.json")
+        for s in (0, 1)
+    ]
+    assert vanilla["final_mean"] == pytest.approx(sum(f["final_mean_return"] for f in finals) / 2)
+
+
+def test_a_trial_is_exactly_a_normal_training_run(full_sweep, tmp_path):
+    folder, _ = full_sweep
+    agent = RBFDQN(preset("Pendulum-v1", "rainbow", "quick"), seed=1).learn(
+        400, run_dir=tmp_path / "run", progress_bar=False, final_episodes=5, video=False
+    )
+    assert agent.num_timesteps == 400
+    ours = read_csv(tmp_path / "run" / "evaluations.csv")
+    swept = read_csv(folder / "runs" / "Pendulum-v1_rainbow_quick_seed1" / "evaluations.csv")
+    assert [r["mean_return"] for r in ours] == [r["mean_return"] for r in swept]
+
+
+def test_a_killed_driver_resumes_to_the_same_grid(full_sweep, tmp_path):
+    folder, rows = full_sweep
+    out = tmp_path / "killed"
+    # one trial at a time, so that the kill falls between trials or inside one
+    driver = sweep_cli(*CLI_GRID, "--final-episodes", "5", "--out", str(out), "--cpus-per-trial", "2")
+    deadline = time.time() + 240
+    while time.time() < deadline and not list(out.glob("runs/*/final_evaluation.json")):
+        time.sleep(0.2)
+    assert list(out.glob("runs/*/final_evaluation.json")), "no trial finished in time"
+    os.kill(driver.pid, signal.SIGKILL)  # the driver only, as a crash would
+    driver.wait()
+    unfinished = 4 - len(list(out.glob("runs/*/final_evaluation.json")))
+    assert unfinished > 0, "the grid finished before the kill"
+    resumed = sweep_cli(
+        *CLI_GRID, "--final-episodes", "5", "--out", str(out), "--cpus-per-trial", "2", "--resume"
+    )
+    output, _ = resumed.communicate(timeout=600)
+    assert resumed.returncode == 0, output
+    table = {r["name"]: r["final_mean_return"] for r in rows}
+    with open(out / "trials.csv") as f:
+        resumed_rows = list(csv.DictReader(f))
+    assert len(resumed_rows) == 4 and all(r["status"] == "finished" for r in resumed_rows)
+    assert {r["name"]: float(r["final_mean_return"]) for r in resumed_rows} == table
+    for name in table:
+        for log in ("evaluations.csv", "episodes.csv"):
+            a, b = read_csv(folder / "runs" / name / log), read_csv(out / "runs" / name / log)
+            keep = ("step", "mean_return") if log == "evaluations.csv" else ("step", "episode", "return")
+            assert [[r[k] for k in keep] for r in a] == [[r[k] for k in keep] for r in b], (name, log)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_the_same_grid_runs_on_a_cluster_address(tmp_path):
+    port = _free_port()
+    ray = Path(sys.executable).with_name("ray")
+    head = subprocess.Popen(
+        [
+            str(ray),
+            "start",
+            "--head",
+            "--block",
+            f"--port={port}",
+            "--num-cpus=2",
+            "--include-dashboard=false",
+            "--node-ip-address=127.0.0.1",
+            f"--temp-dir={tmp_path / 'ray'}",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    try:
+        out = tmp_path / "cluster"
+        proc = sweep_cli(
+            "--tasks",
+            "Pendulum-v1",
+            "--variants",
+            "vanilla",
+            "--seeds",
+            "0",
+            "1",
+            "--scale",
+            "quick",
+            "--final-episodes",
+            "2",
+            "--out",
+            str(out),
+            "--address",
+            f"127.0.0.1:{port}",
+        )
+        output, _ = proc.communicate(timeout=600)
+        assert proc.returncode == 0, output
+        assert "2 finished, 0 errored" in output
+        assert all(
+            (out / "runs" / f"Pendulum-v1_vanilla_quick_seed{s}" / "final_evaluation.json").is_file()
+            for s in (0, 1)
+        )
+    finally:
+        os.killpg(head.pid, signal.SIGTERM)  # the head this test started, not a machine-wide `ray stop`
+        try:
+            head.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            os.killpg(head.pid, signal.SIGKILL)
+
+
+def test_a_crashing_trial_is_reported_and_the_others_finish(tmp_path):
+    # lr = 1e12 makes the loss overflow within the first updates: TrainingDiverged in that trial only
+    rows = run_sweep(
+        Sweep(
+            tasks=["Pendulum-v1"],
+            variants=["vanilla"],
+            seeds=[0],
+            scale="quick",
+            final_episodes=2,
+            overrides={"lr": [2.5e-4, 1e30], "lr_location": [1e30]},
+        ),
+        tmp_path / "crash",
+    )
+    by_lr = {json.loads(r["overrides"])["lr"]: r for r in rows}
+    assert by_lr[1e30]["status"] == "errored" and "TrainingDiverged" in by_lr[1e30]["error"], by_lr
+    assert by_lr[2.5e-4]["status"] == "finished"
+
+
+@pytest.mark.parametrize(
+    "grid,match",
+    [
+        (dict(GRID, variants=["vanilla", "magic"]), "unknown variant"),
+        (dict(GRID, tasks=["Nope-v0"]), "no preset for task"),
+        (dict(GRID, overrides={"lrr": [1e-3]}), "no field 'lrr'"),
+        (dict(GRID, overrides={"lr": ["fast"]}), r"--set lr='fast': expected a float"),
+        (dict(GRID, overrides={"n_centroids": [2.5]}), "expected a int"),
+        (dict(GRID, overrides={"lr": [-1.0]}), "Config.lr=-1.0 is invalid"),
+        (dict(GRID, overrides={"double": [True]}), "chosen by the variants"),
+        (dict(GRID, seeds=[]), "seeds list is empty"),
+        (dict(GRID, variants=[]), "variants list is empty"),
+        (dict(GRID, compare=["rainbow", "dueling"]), "compare must name two"),
+    ],
+)
+def test_bad_grids_are_refused_before_anything_runs(grid, match):
+    with pytest.raises(ConfigError, match=match):
+        Sweep(**grid)
+
+
+def test_a_sweep_folder_of_another_grid_or_without_resume_is_refused(tmp_path):
+    folder = tmp_path / "s"
+    folder.mkdir()
+    (folder / "sweep.json").write_text(json.dumps({"grid": Sweep(**GRID).to_dict()}))
+    with pytest.raises(RunDirectoryError, match="--resume"):
+        run_sweep(Sweep(**GRID), folder)
+    with pytest.raises(RunDirectoryError, match="another grid"):
+        run_sweep(Sweep(**dict(GRID, seeds=[0, 1, 2])), folder, resume=True)
+
+
+def test_cli_errors_are_one_line(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('tasks = ["Pendulum-v1"]\nvariants = ["vanilla"\n')
+    for argv in (
+        [
+            "sweep",
+            "--out",
+            str(tmp_path / "a"),
+            "--tasks",
+            "Pendulum-v1",
+            "--variants",
+            "magic",
+            "--seeds",
+            "0",
+        ],
+        [
+            "sweep",
+            "--out",
+            str(tmp_path / "b"),
+            "--tasks",
+            "Pendulum-v1",
+            "--variants",
+            "vanilla",
+            "--seeds",
+            "0",
+            "--set",
+            "lrr=1",
+        ],
+        ["sweep", str(bad), "--out", str(tmp_path / "c")],
+        ["sweep", "--out", str(tmp_path / "d"), "--tasks", "Pendulum-v1"],
+    ):
+        proc = subprocess.run([sys.executable, "-m", "rbf_tutorial", *argv], capture_output=True, text=True)
+        lines = [line for line in proc.stderr.splitlines() if line.strip()]
+        assert proc.returncode == 2 and len(lines) == 1 and lines[0].startswith("error: "), proc.stderr
+        assert not (tmp_path / "a").exists()  # nothing ran, nothing was written
+
+
+def test_overrides_and_sweep_files(tmp_path):
+    assert parse_overrides(
+        ["lr=1e-4,3e-4", "value_hidden=[64,64],[32]", "grad_clip=null", "td_loss=huber"]
+    ) == {
+        "lr": [1e-4, 3e-4],
+        "value_hidden": [[64, 64], [32]],
+        "grad_clip": [None],
+        "td_loss": ["huber"],
+    }
+    with pytest.raises(ConfigError, match="key=value"):
+        parse_overrides(["lr"])
+    path = tmp_path / "grid.toml"
+    path.write_text(
+        'tasks = ["Pendulum-v1"]\nvariants = ["vanilla"]\nseeds = [0, 1]\nscale = "quick"\n'
+        "[set]\nlr = [1e-4, 3e-4]\n"
+    )
+    sweep = Sweep.from_file(path)
+    assert len(sweep.trials()) == 4
+    assert {t.config().lr for t in sweep.trials()} == {1e-4, 3e-4}
+    assert sweep.trials()[0].name == "Pendulum-v1_vanilla_quick_lr=0.0001_seed0"
+    shipped = Sweep.from_file(Path(__file__).parents[1] / "data" / "sweeps" / "pendulum_cpu.toml")
+    assert len(shipped.trials()) == 10
