@@ -27,6 +27,10 @@ class RunDirectoryError(RBFTutorialError, ValueError):
     """A run directory that cannot be used as asked (it already holds a run, or holds none)."""
 
 
+class ClusterError(RBFTutorialError, RuntimeError):
+    """A Ray cluster that cannot be reached (the message says what to check)."""
+
+
 class RenderError(RBFTutorialError, RuntimeError):
     """No OpenGL backend could render (the message says what to install)."""
 

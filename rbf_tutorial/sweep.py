@@ -39,7 +39,7 @@ from pathlib import Path
 from typing import Any
 
 from .config import SCALES, Config
-from .errors import ConfigError, RunDirectoryError
+from .errors import ClusterError, ConfigError, RunDirectoryError
 from .presets import preset
 from .rbfdqn import RBFDQN
 from .run_dir import RunDirectory, read_json, write_csv, write_json
@@ -317,16 +317,36 @@ def _run_trial(tune_config: dict) -> None:
 def _init_ray(address: str | None, num_cpus: int | None) -> bool:
     """Start a small local Ray (no dashboard, a small object store, quiet logs) or connect to the
     cluster at address (or $RAY_ADDRESS). Returns whether this call started Ray."""
-    import ray
-
+    address = address or os.environ.get("RAY_ADDRESS")
+    if address:
+        # `ray start` turns token authentication on (Ray 2.60); a driver sends its token only when
+        # asked to, so ask when a token is at hand and the user chose no mode (before ray's import
+        # reads the setting)
+        token = os.environ.get("RAY_AUTH_TOKEN") or os.environ.get("RAY_AUTH_TOKEN_PATH")
+        if "RAY_AUTH_MODE" not in os.environ and (token or Path("~/.ray/auth_token").expanduser().is_file()):
+            os.environ["RAY_AUTH_MODE"] = "token"
+    try:
+        import ray
+    except ImportError:
+        raise ConfigError("sweeps run on Ray Tune: pip install 'ray[tune]==2.60.0' (in requirements.txt)") from None
     if ray.is_initialized():
         return False
     quiet = dict(log_to_driver=False, logging_level=logging.ERROR, configure_logging=True)
-    address = address or os.environ.get("RAY_ADDRESS")
     if address:
-        ray.init(address=address, **quiet)
+        try:
+            ray.init(address=address, **quiet)
+        except (ConnectionError, RuntimeError) as error:
+            raise ClusterError(
+                f"cannot connect to the Ray cluster at {address}: {str(error).splitlines()[0]}. Is it "
+                "running (`ray status --address ...`)? With token authentication (the default of "
+                "`ray start`) set RAY_AUTH_MODE=token and the cluster's token (~/.ray/auth_token or "
+                "RAY_AUTH_TOKEN); without it, RAY_AUTH_MODE=disabled"
+            ) from None
     else:
-        ray.init(num_cpus=num_cpus, include_dashboard=False, object_store_memory=100 * 2**20, **quiet)
+        # "local": a new Ray of our own, even where `ray start` left a cluster file behind
+        ray.init(
+            "local", num_cpus=num_cpus, include_dashboard=False, object_store_memory=100 * 2**20, **quiet
+        )
     return True
 
 

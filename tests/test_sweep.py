@@ -141,14 +141,19 @@ def test_the_same_grid_runs_on_a_cluster_address(tmp_path):
             f"--port={port}",
             "--num-cpus=2",
             "--include-dashboard=false",
-            "--node-ip-address=127.0.0.1",
-            f"--temp-dir={tmp_path / 'ray'}",
         ],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
         start_new_session=True,
     )
     try:
+        # `ray start` turns token authentication on: `ray status` (like the sweep) must send the token
+        status = [str(ray), "status", f"--address=127.0.0.1:{port}"]
+        env = dict(os.environ, RAY_AUTH_MODE="token")
+        deadline = time.time() + 180
+        while subprocess.run(status, env=env, capture_output=True).returncode != 0:
+            assert time.time() < deadline and head.poll() is None, "the Ray head did not come up"
+            time.sleep(2)
         out = tmp_path / "cluster"
         proc = sweep_cli(
             "--tasks",
