@@ -328,7 +328,7 @@ def _init_ray(address: str | None, num_cpus: int | None) -> bool:
     try:
         import ray
     except ImportError:
-        raise ConfigError("sweeps run on Ray Tune: pip install 'ray[tune]==2.60.0' (in requirements.txt)") from None
+        raise ConfigError("sweeps run on Ray Tune: pip install 'ray[tune]==2.60.0'") from None
     if ray.is_initialized():
         return False
     quiet = dict(log_to_driver=False, logging_level=logging.ERROR, configure_logging=True)
