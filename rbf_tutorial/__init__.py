@@ -32,8 +32,10 @@ from .config import SCALES, Config
 from .envs import TASKS, make_env
 from .errors import (
     CheckpointError,
+    ClusterError,
     ConfigError,
     RBFTutorialError,
+    RenderError,
     ReplayBufferError,
     RunDirectoryError,
     TrainingDiverged,
@@ -50,9 +52,11 @@ __all__ = [
     "VARIANTS",
     "Agent",
     "CheckpointError",
+    "ClusterError",
     "Config",
     "ConfigError",
     "RBFTutorialError",
+    "RenderError",
     "ReplayBufferError",
     "RunDirectoryError",
     "TrainingDiverged",

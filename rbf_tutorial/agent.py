@@ -25,6 +25,7 @@ import torch
 
 from .checkpoint import (
     CHECKPOINT_FORMAT,
+    RESUME_HELP,
     buffer_path,
     read_buffer,
     read_checkpoint,
@@ -65,6 +66,7 @@ class Agent:
     Box and its observation space a flat Box.
     seed: seeds torch, the agent's numpy generator (exploration, replay sampling, episode seeds) and
     the evaluation environments.
+    device: 'auto' (CUDA when present, else the CPU), 'cpu' or 'cuda[:N]'.
     """
 
     def __init__(
@@ -214,8 +216,8 @@ class Agent:
         obs, actions, rewards, next_obs, discounts = self.batch_tensors(batch)
 
         self.online.train()
-        self.target.locations.eval()
-        self.target.values.train(config.noisy)
+        self.target.locations.eval()  # no dropout in the target's centroids
+        self.target.values.train(config.noisy)  # the target's values are noisy too (DESIGN.md 8.12)
         target = bootstrap_target(self.online, self.target, next_obs, rewards, discounts, config.double)
         pred = self.online.q(obs, actions.unsqueeze(1)).squeeze(1)  # [B] or [B, Q]
         if config.distributional:
@@ -325,13 +327,13 @@ class Agent:
 
     def save(self, path: str | os.PathLike, include_buffer: bool = False, extra: Any = None) -> Path:
         """Write a checkpoint atomically; with include_buffer, the replay buffer beside it
-        (path.buffer.npz). extra: plain data stored with it (the trainer keeps its clock there)."""
-        if include_buffer:  # first, so that a checkpoint never sits beside an older buffer unnoticed
-            self.save_buffer(buffer_path(path))
+        (path.buffer.npz, stamped with the step). extra: plain data stored with it (the trainer
+        keeps its clock there)."""
         state = self.state_dict()
         if extra is not None:
             state["extra"] = extra
-        return write_checkpoint(path, state)
+        buffer = (self.buffer.state_dict(), self.num_timesteps) if include_buffer else None
+        return write_checkpoint(path, state, buffer)
 
     def save_buffer(self, path: str | os.PathLike) -> Path:
         """The replay buffer as .npz, stamped with the step count it belongs to."""
@@ -344,15 +346,13 @@ class Agent:
         if timesteps is not None and timesteps != self.num_timesteps:
             raise ReplayBufferError(
                 f"the replay buffer {path} was saved at step {timesteps}, but the checkpoint is at "
-                f"step {self.num_timesteps} (a run killed between writing the two?); resume without "
-                "it (`--without-buffer`, resume_buffer=False) or start over in a new run directory"
+                f"step {self.num_timesteps} (a run killed between writing the two?); {RESUME_HELP}"
             )
         try:
             self.buffer.load_state_dict(arrays)
         except (ValueError, KeyError, IndexError) as error:
             raise ReplayBufferError(
-                f"{path} does not fit this agent's replay buffer ({error}); resume without it "
-                "(`--without-buffer`, resume_buffer=False) or start over in a new run directory"
+                f"{path} does not fit this agent's replay buffer ({error}); {RESUME_HELP}"
             ) from None
 
     @classmethod

@@ -31,11 +31,19 @@ def buffer_path(checkpoint: str | os.PathLike) -> Path:
     return Path(checkpoint).with_suffix(".buffer.npz")
 
 
-def write_checkpoint(path: str | os.PathLike, state: dict) -> Path:
+def write_checkpoint(path: str | os.PathLike, state: dict, buffer: tuple[dict, int] | None = None) -> Path:
+    """Write a checkpoint atomically; buffer=(arrays, timesteps) writes the replay buffer beside it.
+
+    Both files are written in full under temporary names before either is renamed into place, the
+    buffer first: a kill leaves the previous pair, or the new one, unless it falls in the moment
+    between the two renames."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     torch.save(state, tmp)
+    if buffer is not None:
+        arrays, timesteps = buffer
+        os.replace(_write_buffer_tmp(buffer_path(path), arrays, timesteps), buffer_path(path))
     os.replace(tmp, path)
     return path
 
@@ -61,11 +69,15 @@ def read_checkpoint(path: str | os.PathLike) -> dict:
 def write_buffer(path: str | os.PathLike, arrays: dict, timesteps: int) -> Path:
     """Save a replay buffer's state (arrays and scalars) with the step count it belongs to."""
     path = Path(path)
+    os.replace(_write_buffer_tmp(path, arrays, timesteps), path)
+    return path
+
+
+def _write_buffer_tmp(path: Path, arrays: dict, timesteps: int) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp.npz")
     np.savez(tmp, timesteps=np.asarray(timesteps), **{k: np.asarray(v) for k, v in arrays.items()})
-    os.replace(tmp, path)
-    return path
+    return tmp
 
 
 def read_buffer(path: str | os.PathLike, expected_keys: set[str]) -> tuple[dict, int | None]:

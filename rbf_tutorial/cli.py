@@ -1,4 +1,5 @@
-"""Command line: `python -m rbf_tutorial train | evaluate | render | summarize` (see --help on each).
+"""Command line: `python -m rbf_tutorial train | evaluate | render | summarize | sweep | report`
+(see --help on each).
 
 Errors the package raises on purpose (bad input, an unusable checkpoint or run directory, diverged
 training) print as one `error: ...` line with exit status 2; anything else is a bug and prints its
@@ -8,6 +9,7 @@ traceback. --debug prints the traceback of every error.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import traceback
@@ -172,7 +174,9 @@ def _parser() -> argparse.ArgumentParser:
 
 def cmd_train(args) -> int:
     config = preset(args.task, args.variant, args.scale)
-    steps = args.steps or config.total_steps
+    if args.steps:  # the run's length is its budget: PER's beta anneals over it
+        config = dataclasses.replace(config, total_steps=args.steps)
+    steps = config.total_steps
     run = RunDirectory(Path(args.out) / f"{args.task}_{args.variant}_{args.scale}_seed{args.seed}")
     print(
         f"training {args.variant} on {args.task} at {args.scale} scale, seed {args.seed}, "
@@ -191,7 +195,8 @@ def cmd_train(args) -> int:
     final = json.loads(run.final_evaluation_json.read_text())
     print(
         f"final greedy return over {final['final_episodes']} episodes: {final['final_mean_return']:.1f} "
-        f"+- {final['final_std_return']:.1f} ({final['train_seconds']:.0f} s of training)"
+        f"+- {final['final_std_return']:.1f} ({final['train_seconds']:.0f} s of training, "
+        f"{final['wall_seconds']:.0f} s with its evaluations)"
     )
     print(f"learning curve: {run.learning_curve_png} and {run.evaluations_csv}; checkpoint: {run.final}")
     if not args.no_video:

@@ -124,7 +124,6 @@ def preset(task: str = "Pendulum-v1", variant: str = "rainbow", scale: str = "cp
     values.update(variant_switches(variant))
     spe = values["steps_per_episode"]
     values["eval_every"] = 10 * spe  # DESIGN.md §4
-    values["checkpoint_every"] = 50 * spe
     extra = {}
     if scale == "cpu":
         values.update(CPU_SIZES)
@@ -132,7 +131,11 @@ def preset(task: str = "Pendulum-v1", variant: str = "rainbow", scale: str = "cp
         values["total_steps"] = CPU_STEPS[task]
         values["buffer_size"] = min(values.get("buffer_size", 500_000), CPU_STEPS[task])
         extra.update(CPU_NOTES)
-    elif scale == "quick":
+    if scale != "quick":
+        # a short run checkpoints at least five times, so that a killed one loses at most a fifth;
+        # long runs every 50 episodes (the replay buffer is written with each checkpoint)
+        values["checkpoint_every"] = min(50 * spe, values["total_steps"] // 5)
+    if scale == "quick":
         values.update(QUICK)
         values["total_steps"] = QUICK_STEPS
         values["eval_every"] = QUICK_STEPS // 2

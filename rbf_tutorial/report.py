@@ -69,8 +69,13 @@ def first_crossing(run: Run, threshold: float) -> tuple[float, float]:
     """(step, training seconds) of the first evaluation at or above threshold; nan if none."""
     for row in run.evaluations:
         if row["mean_return"] >= threshold:
-            return row["step"], row["train_seconds"]
+            return row["step"], _train_seconds(row)
     return float("nan"), float("nan")
+
+
+def _train_seconds(row: dict) -> float:
+    # runs logged before evaluations were timed apart have wall seconds only
+    return row.get("train_seconds", row["wall_seconds"])
 
 
 def build_report(
@@ -104,9 +109,8 @@ def build_report(
             "final_mean": mean.value,
             "mean_low": mean.low,
             "mean_high": mean.high,
-            "train_seconds": float(
-                np.mean([r.final["train_seconds"] - r.final.get("eval_seconds", 0) for r in runs])
-            ),
+            # training time, evaluations excluded: the last evaluation row is the end of training
+            "train_seconds": float(np.mean([_train_seconds(r.evaluations[-1]) for r in runs])),
         }
         if threshold is not None:
             crossings = np.array([first_crossing(r, threshold) for r in runs])
@@ -166,7 +170,7 @@ def _interpolated(runs: list[Run], key: str, points: int = 60) -> list[np.ndarra
     """Each run's (x, return) curve on a common x grid: steps as evaluated, or seconds interpolated."""
     if key == "step":
         return [run.curve for run in runs]
-    curves = [np.array([[r[key], r["mean_return"]] for r in run.evaluations]) for run in runs]
+    curves = [np.array([[_train_seconds(r), r["mean_return"]] for r in run.evaluations]) for run in runs]
     start = max(c[0, 0] for c in curves)
     end = min(c[-1, 0] for c in curves)
     grid = np.linspace(start, end, points) if end > start else np.array([end])

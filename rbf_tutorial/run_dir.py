@@ -13,8 +13,8 @@
     tensorboard/            TensorBoard events, when tensorboard is installed
 
 CSV and JSON files are rewritten atomically (a temporary file, then a rename), so a killed run
-leaves them whole. In final_evaluation.json, train_seconds is the wall-clock of training with its
-periodic evaluations (eval_seconds of it), as in the last row of evaluations.csv.
+leaves them whole. Seconds mean the same in every file: wall_seconds is the wall-clock of training
+with its periodic evaluations, eval_seconds the part spent evaluating, train_seconds the rest.
 """
 
 from __future__ import annotations
@@ -153,7 +153,7 @@ class RunDirectory:
 def finish_run(
     agent,
     run: RunDirectory,
-    train_seconds: float,
+    wall_seconds: float,
     eval_seconds: float,
     final_episodes: int = 100,
     video: bool = True,
@@ -172,8 +172,9 @@ def finish_run(
         "scale": config.scale,
         "seed": agent.seed,
         "steps": agent.num_timesteps,
-        "train_seconds": round(train_seconds, 1),
+        "wall_seconds": round(wall_seconds, 1),
         "eval_seconds": round(eval_seconds, 1),
+        "train_seconds": round(wall_seconds - eval_seconds, 1),
         "final_episodes": len(returns),
         "final_mean_return": float(returns.mean()),
         "final_std_return": float(returns.std()),
@@ -258,6 +259,7 @@ def summarize(folder: str | os.PathLike, threshold: float = -200.0) -> list[dict
                 "scale": run.config.scale,
                 "seed": run.info.get("seed", final.get("seed", "")),
                 "steps": int(run.evaluations[-1]["step"]) if run.evaluations else 0,
+                "wall_seconds": final.get("wall_seconds", final.get("train_seconds", "")),
                 "train_seconds": final.get("train_seconds", ""),
                 f"step_to_{threshold:g}": step,
                 f"seconds_to_{threshold:g}": seconds,

@@ -33,13 +33,14 @@ import platform
 import re
 import sys
 import time
+import traceback
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from .config import SCALES, Config
-from .errors import ClusterError, ConfigError, RunDirectoryError
+from .errors import ClusterError, ConfigError, RBFTutorialError, RunDirectoryError
 from .presets import preset
 from .rbfdqn import RBFDQN
 from .run_dir import RunDirectory, read_json, write_csv, write_json
@@ -120,6 +121,10 @@ class Sweep:
                 )
             if not values:
                 raise ConfigError(f"--set {key}: no values")
+        names = [trial.name for trial in self.trials()]
+        repeated = sorted({n for n in names if names.count(n) > 1})
+        if repeated:
+            raise ConfigError(f"the grid repeats trials (a value given twice?): {repeated}")
         for trial in self.trials():
             trial.config()
 
@@ -132,7 +137,8 @@ class Sweep:
         ]
 
     def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        """The grid as plain JSON data (tuples become lists), as sweep.json records it."""
+        return json.loads(json.dumps(dataclasses.asdict(self)))
 
     @classmethod
     def from_dict(cls, data: dict) -> Sweep:
@@ -186,6 +192,8 @@ class Trial:
 
     def config(self) -> Config:
         config = preset(self.task, self.variant, self.scale)
+        if self.steps is not None:  # the run's length is its budget: PER's beta anneals over it
+            config = dataclasses.replace(config, total_steps=self.steps)
         if not self.overrides:
             return config
         changes = {k: _typed(k, v, getattr(config, k)) for k, v in self.overrides.items()}
@@ -302,16 +310,23 @@ def _run_trial(tune_config: dict) -> None:
         def report(agent, row):
             tune.report({k: row[k] for k in ("step", "mean_return", "train_seconds")})
 
-        agent = RBFDQN(trial.config(), seed=trial.seed, device=params["device"])
-        agent.learn(
-            trial.steps or agent.config.total_steps,
-            callback=report,
-            run_dir=run.root,
-            progress_bar=False,
-            resume=True,
-            final_episodes=params["final_episodes"],
-            video=params["video"],
-        )
+        (run.root / "error.txt").unlink(missing_ok=True)  # from an earlier attempt
+        try:
+            agent = RBFDQN(trial.config(), seed=trial.seed, device=params["device"])
+            agent.learn(
+                agent.config.total_steps,
+                callback=report,
+                run_dir=run.root,
+                progress_bar=False,
+                resume=True,
+                final_episodes=params["final_episodes"],
+                video=params["video"],
+            )
+        except Exception as error:
+            if not isinstance(error, RBFTutorialError):  # a bug: keep its whole traceback
+                run.root.mkdir(parents=True, exist_ok=True)
+                (run.root / "error.txt").write_text(traceback.format_exc())
+            raise
 
 
 def _init_ray(address: str | None, num_cpus: int | None) -> bool:
@@ -374,30 +389,28 @@ def run_sweep(
         raise RunDirectoryError(
             f"{folder} already holds a sweep (sweep.json); finish it with --resume or use another --out"
         )
-    if record is not None and record.get("grid") != sweep.to_dict():
+    grid = sweep.to_dict()
+    if record is not None and record.get("grid") != grid:
         raise RunDirectoryError(
             f"{folder} holds a sweep of another grid ({record.get('grid')}); resume it with its own "
             "grid, or run this grid in another folder"
         )
     folder.mkdir(parents=True, exist_ok=True)
-    info = {
-        "format": SWEEP_FORMAT,
-        "grid": sweep.to_dict(),
+    invocation = {
         "command": command or "rbf_tutorial.sweep.run_sweep (Python)",
-        "versions": versions(),
-        "started": (record or {}).get("started", time.strftime("%Y-%m-%d %H:%M:%S")),
-        "resumed": [
-            *(record or {}).get("resumed", []),
-            *([time.strftime("%Y-%m-%d %H:%M:%S")] if record else []),
-        ],
+        "started": time.strftime("%Y-%m-%d %H:%M:%S"),
         "cpus_per_trial": cpus_per_trial,
+        "address": address or os.environ.get("RAY_ADDRESS"),
+        "versions": versions(),
     }
-    write_json(folder / "sweep.json", info)
+    invocations = [*(record or {}).get("invocations", []), invocation]
+    write_json(folder / "sweep.json", {"format": SWEEP_FORMAT, "grid": grid, "invocations": invocations})
 
     trials = sweep.trials()
-    pending = [
-        t for t in trials if not RunDirectory(folder / "runs" / t.name).final_evaluation_json.is_file()
-    ]
+    # the table first, so that the report of a killed sweep still knows each run's overrides
+    write_csv(folder / "trials.csv", TRIAL_FIELDS, [_trial_row(folder, t, None) for t in trials])
+    runs = folder / "runs"
+    pending = [t for t in trials if not RunDirectory(runs / t.name).final_evaluation_json.is_file()]
     errors: dict[str, str] = {}
     if pending:
         errors = _fit(sweep, folder, pending, cpus_per_trial, address, num_cpus, device)
@@ -449,6 +462,8 @@ def _fit(sweep, folder, pending, cpus_per_trial, address, num_cpus, device) -> d
         if result.error is not None:
             name = Trial(**result.config["params"]["trial"]).name
             errors[name] = _error_line(result.error)
+            if (folder / "runs" / name / "error.txt").is_file():  # not an error of ours: a bug
+                errors[name] += f" (traceback in runs/{name}/error.txt)"
     return errors
 
 

@@ -20,7 +20,8 @@ import torch
 
 from .agent import Agent
 from .checkpoint import buffer_path, read_checkpoint
-from .errors import ConfigError, TrainingDiverged
+from .config import Config
+from .errors import CheckpointError, ConfigError, TrainingDiverged
 from .run_dir import RunDirectory
 
 
@@ -103,6 +104,7 @@ def train(
 def _restore(agent: Agent, run: RunDirectory, resume_buffer: bool) -> Clock:
     """Load the run's last checkpoint (and replay buffer) into agent; the logs up to its step."""
     state = read_checkpoint(run.last)
+    _check_same_config(agent, state, run)
     agent.load_state_dict(state)
     if resume_buffer:
         agent.load_buffer(buffer_path(run.last))
@@ -114,6 +116,20 @@ def _restore(agent: Agent, run: RunDirectory, resume_buffer: bool) -> Clock:
     return Clock(**{k: float(v) for k, v in saved.items()})
 
 
+def _check_same_config(agent: Agent, state: dict, run: RunDirectory) -> None:
+    """A run resumes with the config it was started with: its notes (`extra`) aside, and its total
+    steps, which a resumed run may extend (`train --resume --steps N`)."""
+    saved = Config.from_dict(dict(state["config"])).to_dict()
+    now = agent.config.to_dict()
+    differ = sorted(k for k in now if k not in ("extra", "total_steps") and saved.get(k) != now[k])
+    if differ:
+        changes = ", ".join(f"{k}: {saved.get(k)!r} -> {now[k]!r}" for k in differ)
+        raise CheckpointError(
+            f"{run.last} was made with another config ({changes}); resume with the run's own config "
+            "or start a new run directory"
+        )
+
+
 class _Bookkeeping:
     """Everything train() records: the clock, evaluations and episodes (CSV and TensorBoard), the
     progress bar, checkpoints at episode ends, and the checks that the loss stayed finite."""
@@ -122,7 +138,7 @@ class _Bookkeeping:
         from tqdm.auto import tqdm
 
         self.agent, self.run, self.clock, self.total = agent, run, clock, total
-        self.writer = _tensorboard(run) if run is not None else None
+        self.writer = _tensorboard(run, agent.num_timesteps) if run is not None else None
         self.started = time.perf_counter() - clock.elapsed_seconds
         self.speed_mark = (time.perf_counter(), agent.num_timesteps)
         self.loss_sum, self.loss_count = torch.zeros((), device=agent.device), 0
@@ -220,8 +236,10 @@ class _Bookkeeping:
                 self.checkpoint_due = False
 
     def checkpoint(self) -> None:
-        self.agent.save(self.run.last, include_buffer=True, extra={"clock": dataclasses.asdict(self.clock)})
+        # the logs first: a kill between the two leaves rows past the old checkpoint, which a
+        # resume trims, instead of a checkpoint whose rows were never written
         self.run.flush()
+        self.agent.save(self.run.last, include_buffer=True, extra={"clock": dataclasses.asdict(self.clock)})
 
     def check_finite(self) -> None:
         if not torch.isfinite(self.loss_sum):
@@ -246,7 +264,9 @@ class _Bookkeeping:
             self.writer.close()
 
     def finish(self, mid_episode: bool) -> None:
-        """The end of train(): final.pt, and last.pt unless that would cut an episode short."""
+        """The end of train(): final.pt, and last.pt at an episode end or at the run's last step
+        (there mid-episode: resuming that run to a larger total starts a fresh episode, so it is not
+        the same as one longer run)."""
         self._tick()
         if self.run is None:
             return
@@ -257,9 +277,10 @@ class _Bookkeeping:
             self.run.flush()
 
 
-def _tensorboard(run: RunDirectory):
+def _tensorboard(run: RunDirectory, step: int):
     try:
         from torch.utils.tensorboard import SummaryWriter
     except ImportError:  # tensorboard is optional
         return None
-    return SummaryWriter(str(run.tensorboard))
+    # a resumed run drops the events a killed run logged after its checkpoint
+    return SummaryWriter(str(run.tensorboard), purge_step=step if step > 0 else None)

@@ -181,7 +181,7 @@ def test_no_private_name_crosses_a_module_boundary():
     assert wrong == [], "\n".join(wrong)
 
 
-PRIVATE = re.compile(r"\._[a-z]")
+PRIVATE = re.compile(r"(?<!\bself)(?<!\bcls)\._[a-z]")  # a script's own classes may use their privates
 
 
 def code_lines():
@@ -208,5 +208,6 @@ def test_notebooks_and_benchmarks_use_no_private_attributes():
 def test_the_private_attribute_check_catches_what_it_should():
     assert PRIVATE.search("agent._explore(obs)") and PRIVATE.search("x = agent._modes(False, False)")
     assert not PRIVATE.search("type(agent).__name__") and not PRIVATE.search("agent.explore()")
+    assert not PRIVATE.search("self._stop.set()") and PRIVATE.search("myself._x")
     tree = ast.parse("from .agent import _plain_ints\nfrom . import agent\nagent._modes(1)\n")
     assert imports("trainer", tree, {"agent"}) == [("agent", ["_plain_ints"], 1), ("agent", [], 2)]

@@ -43,7 +43,7 @@ def test_paper_scale_is_the_papers_table(task):
         if field.name not in PER_TASK and field.name not in PAPER_TASKS[task]:
             assert getattr(config, field.name) == getattr(DEFAULTS, field.name), field.name
     spe = PAPER_TASKS[task]["steps_per_episode"]
-    assert config.eval_every == 10 * spe and config.checkpoint_every == 50 * spe
+    assert config.eval_every == 10 * spe and config.checkpoint_every == min(50 * spe, config.total_steps // 5)
 
 
 @pytest.mark.parametrize("task", TASKS)

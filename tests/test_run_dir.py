@@ -1,6 +1,7 @@
 """The run directory: atomic CSV/JSON files, starting and resuming, the files of a finished run (the
 same from the Python API and the command line), reading runs back and summarising them."""
 
+import dataclasses
 import json
 import math
 import shutil
@@ -151,6 +152,7 @@ def test_learn_writes_exactly_the_files_of_a_run(toy_run):
         "scale",
         "seed",
         "steps",
+        "wall_seconds",
         "train_seconds",
         "eval_seconds",
         "final_episodes",
@@ -167,9 +169,10 @@ def test_learn_writes_exactly_the_files_of_a_run(toy_run):
     assert (final["steps"], final["final_episodes"], final["video"]) == (120, 2, False)
     returns = agent.evaluate(2)  # the same greedy evaluation again
     assert final["final_mean_return"] == returns.mean() and final["final_std_return"] == returns.std()
-    assert 0 <= final["eval_seconds"] <= final["train_seconds"]
-    assert final["train_seconds"] == round(agent.last_clock.elapsed_seconds, 1)
-    assert final["train_seconds"] >= read_csv(root / "evaluations.csv")[-1]["wall_seconds"] - 0.05
+    assert 0 <= final["eval_seconds"] <= final["wall_seconds"]
+    assert final["wall_seconds"] == round(agent.last_clock.elapsed_seconds, 1)
+    assert final["train_seconds"] == pytest.approx(final["wall_seconds"] - final["eval_seconds"], abs=0.11)
+    assert final["wall_seconds"] >= read_csv(root / "evaluations.csv")[-1]["wall_seconds"] - 0.05
     assert read_json(root / "run.json") == {
         "env_id": "TargetReach-v0",
         "seed": 2,
@@ -201,15 +204,15 @@ def test_cli_and_python_api_write_the_same_run(tmp_path, monkeypatch):
     assert main([*argv, "--quiet"]) == 0
     cli = out / "Pendulum-v1_rainbow_quick_seed0"
     api = tmp_path / "api"
-    RBFDQN(preset("Pendulum-v1", "rainbow", "quick"), seed=0).learn(
-        200, run_dir=api, progress_bar=False, final_episodes=2
-    )
+    # --steps sets the config's total_steps (PER's beta anneals over it): the same in Python
+    config = dataclasses.replace(preset("Pendulum-v1", "rainbow", "quick"), total_steps=200)
+    RBFDQN(config, seed=0).learn(200, run_dir=api, progress_bar=False, final_episodes=2)
     assert files_under(cli) == files_under(api) == RUN_FILES | {"rollout.mp4"}
     assert [r["mean_return"] for r in read_rows(cli / "evaluations.csv")] == [
         r["mean_return"] for r in read_rows(api / "evaluations.csv")
     ]
     assert [r["step"] for r in read_rows(api / "evaluations.csv")] == ["200"]
-    timing = {"train_seconds", "eval_seconds"}
+    timing = {"wall_seconds", "train_seconds", "eval_seconds"}
     cli_final, api_final = read_json(cli / "final_evaluation.json"), read_json(api / "final_evaluation.json")
     assert {k: v for k, v in cli_final.items() if k not in timing} == {
         k: v for k, v in api_final.items() if k not in timing

@@ -69,7 +69,10 @@ def test_a_two_by_two_grid_writes_complete_run_directories_and_a_report(full_swe
         final = read_json(run / "final_evaluation.json")
         assert final["steps"] == 400 and final["final_episodes"] == 5
     record = read_json(folder / "sweep.json")
-    assert record["grid"]["variants"] == ["vanilla", "rainbow"] and record["versions"]["torch"]
+    assert (
+        record["grid"]["variants"] == ["vanilla", "rainbow"]
+        and record["invocations"][-1]["versions"]["torch"]
+    )
     report = build_report(folder)
     assert {(r["variant"], r["seeds"]) for r in report["rows"]} == {("vanilla", 2), ("rainbow", 2)}
     for name in ("summary.csv", "summary.md", "comparison.csv", "curves_Pendulum-v1.png"):

@@ -171,7 +171,11 @@ def test_resume_continues_the_saved_clock(killed_at_120, where):
     assert all(r["wall_seconds"] >= 1000 and 900 <= r["train_seconds"] < 1000 for r in resumed), resumed
     assert agent.last_clock.elapsed_seconds >= 1000 and agent.last_clock.eval_seconds >= 100
     final = read_json(root / "final_evaluation.json")
-    assert final["train_seconds"] >= 1000 and final["eval_seconds"] >= 100
+    assert (
+        final["wall_seconds"] >= 1000
+        and final["eval_seconds"] >= 100
+        and 900 <= final["train_seconds"] < 1000
+    )
 
 
 # ---------------------------------------------------------------------- logs and checkpoints
