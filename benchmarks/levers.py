@@ -2,11 +2,12 @@
 
     python benchmarks/levers.py [--cases Pendulum-v1:vanilla:cpu HalfCheetah-v5:vanilla:paper ...]
 
-Each lever is a Config field (same arithmetic, different kernels); for each case the update is timed
+Each lever is a Config field; for each case the update is timed
 with the lever off and on, on two agents built alike (same seed, same filled buffer) but for it:
 - kernel_block_elements: the [B, N, N] argmax kernel built in cache-sized blocks of states (off: None);
 - fused_adam: one fused kernel over all parameters instead of the per-parameter loop;
-- fast_dropout: a uniform_-and-compare mask instead of nn.Dropout's bernoulli_.
+- fast_dropout: a uniform_-and-compare mask instead of nn.Dropout's bernoulli_;
+- matmul_precision: float32 products computed with bfloat16 inside (this one changes the numbers).
 Writes data/benchmarks/levers.csv.
 """
 
@@ -27,6 +28,7 @@ LEVERS = {
     "blocked no-grad kernel": ("kernel_block_elements", None, DEFAULTS.kernel_block_elements),
     "fused Adam": ("fused_adam", False, True),
     "fast dropout": ("fast_dropout", False, True),
+    "bf16 matrix products": ("matmul_precision", "float32", "bf16"),
 }
 """lever -> (Config field, value off, value on)."""
 

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import copy
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +44,20 @@ from .prioritized import PrioritizedReplay
 from .replay import ReplayBuffer
 from .schedules import annealed_beta, epsilon_at
 from .targets import bootstrap_target
+
+
+@contextmanager
+def matmul_precision(precision: str) -> Iterator[None]:
+    """Within the block, float32 matrix products on the CPU run as config.matmul_precision says."""
+    if precision == "float32":
+        yield
+        return
+    previous = torch.backends.mkldnn.matmul.fp32_precision
+    torch.backends.mkldnn.matmul.fp32_precision = precision
+    try:
+        yield
+    finally:
+        torch.backends.mkldnn.matmul.fp32_precision = previous
 
 
 def resolve_device(device: str | torch.device = "auto") -> torch.device:
@@ -116,7 +132,7 @@ class Agent:
 
     def _greedy(self, obs: np.ndarray) -> np.ndarray:
         """obs [B, obs_dim] -> greedy actions [B, A] as numpy, in the current train/eval modes."""
-        with torch.inference_mode():
+        with torch.inference_mode(), matmul_precision(self.config.matmul_precision):
             obs_t = torch.as_tensor(obs, dtype=torch.float32, device=self.device)
             action, _, _ = self.online.greedy(obs_t)
         return action.cpu().numpy()
@@ -205,6 +221,10 @@ class Agent:
 
         TrainingDiverged if prioritized replay's new priorities are not finite.
         """
+        with matmul_precision(self.config.matmul_precision):
+            return self._update()
+
+    def _update(self) -> torch.Tensor:
         config = self.config
         if config.per:
             beta = annealed_beta(

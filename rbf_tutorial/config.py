@@ -20,6 +20,7 @@ DUELING_OPERATORS = ("max", "mean", "base_offset")
 TD_LOSSES = ("mse", "huber")
 QUANTILE_REDUCTIONS = ("sum", "mean")
 EXPLORATIONS = ("epsilon", "gaussian")
+MATMUL_PRECISIONS = ("float32", "bf16")
 
 
 @dataclass
@@ -134,6 +135,12 @@ class Config:
     """Without autograd, large [B, M, N] kernels are built in blocks of about this many entries
     (cache-sized); None builds every kernel in one go."""
 
+    # --- a numerics lever ---
+    matmul_precision: str = "float32"
+    """'float32', or 'bf16': on the CPU, float32 matrix products computed by oneDNN with bfloat16
+    inside (float32 in and out, relative error about 2e-3), fast on CPUs with bf16 matrix units
+    (AMX, AVX-512 bf16). It changes the numbers, so it is off unless measured to learn as well."""
+
     extra: dict[str, Any] = field(default_factory=dict)
     """Free-form notes (why a value was chosen); never read by the agent."""
 
@@ -231,6 +238,7 @@ class Config:
         )
         for name in ("double", "dueling", "per", "distributional", "noisy", "fused_adam", "fast_dropout"):
             need(isinstance(getattr(self, name), bool), name, "True or False")
+        need(self.matmul_precision in MATMUL_PRECISIONS, "matmul_precision", f"one of {MATMUL_PRECISIONS}")
         need(self.scale in (*SCALES, CUSTOM), "scale", f"one of {(*SCALES, CUSTOM)}")
         need(isinstance(self.variant, str), "variant", "a variant name, or '' to name the switches")
         self._check_variant()

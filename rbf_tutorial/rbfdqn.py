@@ -51,7 +51,9 @@ class RBFDQN(Agent):
         evaluation of final_episodes episodes and, with video, a rollout video). None: no files.
         resume: continue the run in run_dir from its last checkpoint to its step total_timesteps
         (counted from the run's start, so the same command finishes the run); resume_buffer=False
-        resumes with an empty replay buffer, for when the buffer file is lost.
+        resumes with an empty replay buffer, for when the buffer file is lost. A finished run
+        resumed to a larger total starts a fresh episode at its old end, so it differs from one
+        longer run.
         """
         if total_timesteps is None:
             total_timesteps = self.config.total_steps

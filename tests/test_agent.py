@@ -108,3 +108,25 @@ def test_vanilla_learns_pendulum():
     agent = RBFDQN(preset("Pendulum-v1", "vanilla", "cpu"), seed=0).learn(6000, progress_bar=False)
     returns = agent.evaluate(20)
     assert returns.mean() > -400, returns.mean()
+
+
+def test_bf16_matmul_precision_is_close_to_float32_and_scoped():
+    from rbf_tutorial.agent import matmul_precision
+
+    agent = RBFDQN(
+        toy_config(matmul_precision="bf16", value_hidden=(256,), n_centroids=32), TargetReach(), seed=0
+    )
+    obs = torch.rand(64, 2) * 2 - 1
+    actions = torch.rand(64, 5, 2) * torch.tensor([2.0, 5.0]) + torch.tensor([-3.0, 0.0])
+    agent.online.eval()
+    with torch.no_grad():
+        exact = agent.online.q(obs, actions)
+        with matmul_precision("bf16"):
+            fast = agent.online.q(obs, actions)
+    error = (fast - exact).abs().max() / exact.abs().max()
+    assert 0 < error < 2e-2, error  # bfloat16 inside: close, not equal
+    before = torch.backends.mkldnn.matmul.fp32_precision
+    agent.learn(60, progress_bar=False)  # acting and updates run in bf16 ...
+    assert torch.backends.mkldnn.matmul.fp32_precision == before  # ... and leave the setting as it was
+    with pytest.raises(ValueError, match="matmul_precision"):
+        toy_config(matmul_precision="fp8")
