@@ -16,8 +16,6 @@ from __future__ import annotations
 
 import copy
 import os
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -38,26 +36,12 @@ from .config import Config
 from .envs import env_factory, env_identity, make_env
 from .errors import CheckpointError, ConfigError, ReplayBufferError, TrainingDiverged
 from .losses import quantile_huber_loss, td_loss
-from .networks import RBFQNetwork
+from .networks import RBFQNetwork, matmul_precision
 from .nstep import NStepAccumulator
 from .prioritized import PrioritizedReplay
 from .replay import ReplayBuffer
 from .schedules import annealed_beta, epsilon_at
 from .targets import bootstrap_target
-
-
-@contextmanager
-def matmul_precision(precision: str) -> Iterator[None]:
-    """Within the block, float32 matrix products on the CPU run as config.matmul_precision says."""
-    if precision == "float32":
-        yield
-        return
-    previous = torch.backends.mkldnn.matmul.fp32_precision
-    torch.backends.mkldnn.matmul.fp32_precision = precision
-    try:
-        yield
-    finally:
-        torch.backends.mkldnn.matmul.fp32_precision = previous
 
 
 def resolve_device(device: str | torch.device = "auto") -> torch.device:
@@ -132,7 +116,7 @@ class Agent:
 
     def _greedy(self, obs: np.ndarray) -> np.ndarray:
         """obs [B, obs_dim] -> greedy actions [B, A] as numpy, in the current train/eval modes."""
-        with torch.inference_mode(), matmul_precision(self.config.matmul_precision):
+        with torch.inference_mode():
             obs_t = torch.as_tensor(obs, dtype=torch.float32, device=self.device)
             action, _, _ = self.online.greedy(obs_t)
         return action.cpu().numpy()
@@ -221,10 +205,6 @@ class Agent:
 
         TrainingDiverged if prioritized replay's new priorities are not finite.
         """
-        with matmul_precision(self.config.matmul_precision):
-            return self._update()
-
-    def _update(self) -> torch.Tensor:
         config = self.config
         if config.per:
             beta = annealed_beta(
@@ -252,7 +232,8 @@ class Agent:
             loss = per_sample.mean()
 
         self.optimizer.zero_grad(set_to_none=True)
-        loss.backward()
+        with matmul_precision(config.matmul_precision):  # the modules' forwards set it themselves
+            loss.backward()
         if config.grad_clip is not None:
             torch.nn.utils.clip_grad_norm_(self.online.values.parameters(), config.grad_clip)
             torch.nn.utils.clip_grad_norm_(self.online.locations.parameters(), config.grad_clip)

@@ -4,6 +4,8 @@ with the dueling and noisy options, combined into one RBF Q-network."""
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import numpy as np
 import torch
@@ -12,6 +14,22 @@ from torch import Tensor, nn
 
 from .config import Config
 from .rbf import greedy_action, rbf_q
+
+
+@contextmanager
+def matmul_precision(precision: str) -> Iterator[None]:
+    """Within the block, float32 matrix products on the CPU run as `precision` says ('float32', or
+    'bf16': bfloat16 inside, float32 in and out). Only the two modules' MLPs use it: the RBF kernel
+    computes distances as ||a||^2 + ||c||^2 - 2 a.c, whose cancellation bfloat16 cannot afford."""
+    if precision == "float32":
+        yield
+        return
+    previous = torch.backends.mkldnn.matmul.fp32_precision
+    torch.backends.mkldnn.matmul.fp32_precision = precision
+    try:
+        yield
+    finally:
+        torch.backends.mkldnn.matmul.fp32_precision = previous
 
 
 class NoisyLinear(nn.Module):
@@ -116,8 +134,10 @@ class CentroidLocations(nn.Module):
         hidden: tuple[int, ...] = (512,),
         dropout: float = 0.4,
         fast_dropout: bool = True,
+        precision: str = "float32",
     ):
         super().__init__()
+        self.precision = precision
         low_t = torch.as_tensor(np.asarray(low, dtype=np.float32)).flatten()
         high_t = torch.as_tensor(np.asarray(high, dtype=np.float32)).flatten()
         if low_t.shape != high_t.shape or not (torch.isfinite(low_t).all() and torch.isfinite(high_t).all()):
@@ -145,7 +165,9 @@ class CentroidLocations(nn.Module):
 
     def forward(self, obs: Tensor) -> Tensor:
         _check_obs(obs, self.obs_dim)
-        t = torch.tanh(self.net(obs)).view(obs.shape[0], self.n_centroids, self.action_dim)
+        with matmul_precision(self.precision):
+            out = self.net(obs)
+        t = torch.tanh(out).view(obs.shape[0], self.n_centroids, self.action_dim)
         return torch.addcmul(self.low, t + 1.0, self.half_range)  # low + (t + 1) / 2 * (high - low)
 
 
@@ -165,8 +187,10 @@ class CentroidValues(nn.Module):
         dueling_operator: str = "max",
         noisy: bool = False,
         sigma0: float = 0.5,
+        precision: str = "float32",
     ):
         super().__init__()
+        self.precision = precision
         self.obs_dim, self.n_centroids, self.n_quantiles = obs_dim, n_centroids, n_quantiles
         self.dueling, self.dueling_operator = dueling, dueling_operator
         q = n_quantiles or 1
@@ -190,6 +214,10 @@ class CentroidValues(nn.Module):
         return base + advantage  # "base_offset": the reference's base support plus offsets
 
     def forward(self, obs: Tensor) -> Tensor:
+        with matmul_precision(self.precision):
+            return self._forward(obs)
+
+    def _forward(self, obs: Tensor) -> Tensor:
         _check_obs(obs, self.obs_dim)
         out = self._shape(self.head(self.trunk(obs)))
         if not self.dueling:
@@ -199,11 +227,15 @@ class CentroidValues(nn.Module):
 
     def mean_values(self, obs: Tensor) -> Tensor:
         """Mean over quantiles [B, N], folded into the last layer (N outputs instead of N x Q)."""
+        with matmul_precision(self.precision):
+            return self._mean_values(obs)
+
+    def _mean_values(self, obs: Tensor) -> Tensor:
         if self.n_quantiles is None:
-            return self.forward(obs)
+            return self._forward(obs)
         _check_obs(obs, self.obs_dim)
         if self.dueling and self.dueling_operator == "max":
-            return self.forward(obs).mean(-1)  # the max is taken per quantile: not linear
+            return self._forward(obs).mean(-1)  # the max is taken per quantile: not linear
         weight, bias = _weight_and_bias(self.head)
         n, q = self.n_centroids, self.n_quantiles
         out = F.linear(self.trunk(obs), weight.view(n, q, -1).mean(1), bias.view(n, q).mean(1))
@@ -237,6 +269,7 @@ class RBFQNetwork(nn.Module):
             config.location_hidden,
             config.location_dropout,
             config.fast_dropout,
+            config.matmul_precision,
         )
         self.values = CentroidValues(
             obs_dim,
@@ -247,6 +280,7 @@ class RBFQNetwork(nn.Module):
             config.dueling_operator,
             config.noisy,
             config.noisy_sigma0,
+            config.matmul_precision,
         )
 
     def q(self, obs: Tensor, actions: Tensor) -> Tensor:

@@ -1,6 +1,8 @@
 """The agent: acting, predicting, its own save/load, train/eval modes and the spaces it accepts.
 (Training loops: test_trainer.py; checkpoint files: test_checkpoint.py; configs: test_config.py.)"""
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -111,20 +113,25 @@ def test_vanilla_learns_pendulum():
 
 
 def test_bf16_matmul_precision_is_close_to_float32_and_scoped():
-    from rbf_tutorial.agent import matmul_precision
+    from rbf_tutorial.networks import matmul_precision
 
     agent = RBFDQN(
         toy_config(matmul_precision="bf16", value_hidden=(256,), n_centroids=32), TargetReach(), seed=0
     )
     obs = torch.rand(64, 2) * 2 - 1
     actions = torch.rand(64, 5, 2) * torch.tensor([2.0, 5.0]) + torch.tensor([-3.0, 0.0])
-    agent.online.eval()
+    exact = RBFDQN(dataclasses.replace(agent.config, matmul_precision="float32"), TargetReach(), seed=0)
+    exact.online.load_state_dict(agent.online.state_dict())
+    for net in (agent.online, exact.online):
+        net.eval()
     with torch.no_grad():
-        exact = agent.online.q(obs, actions)
-        with matmul_precision("bf16"):
-            fast = agent.online.q(obs, actions)
-    error = (fast - exact).abs().max() / exact.abs().max()
-    assert 0 < error < 2e-2, error  # bfloat16 inside: close, not equal
+        q_bf16, q_f32 = agent.online.q(obs, actions), exact.online.q(obs, actions)
+        v_bf16, v_f32 = agent.online.values(obs), exact.online.values(obs)
+    # the MLPs run with bfloat16 inside: close to float32, not equal; the kernel stays float32
+    assert 0 < (v_bf16 - v_f32).abs().max() <= 2e-2 * v_f32.abs().max()
+    assert (q_bf16 - q_f32).abs().max() <= 2e-2 * v_f32.abs().max()
+    with matmul_precision("bf16"):
+        assert torch.backends.mkldnn.matmul.fp32_precision == "bf16"
     before = torch.backends.mkldnn.matmul.fp32_precision
     agent.learn(60, progress_bar=False)  # acting and updates run in bf16 ...
     assert torch.backends.mkldnn.matmul.fp32_precision == before  # ... and leave the setting as it was
