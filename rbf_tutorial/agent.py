@@ -232,7 +232,8 @@ class Agent:
             loss = per_sample.mean()
 
         self.optimizer.zero_grad(set_to_none=True)
-        with matmul_precision(config.matmul_precision):  # the modules' forwards set it themselves
+        # the backward pass in the configured precision too (the modules' forwards set it themselves)
+        with matmul_precision(config.matmul_precision):
             loss.backward()
         if config.grad_clip is not None:
             torch.nn.utils.clip_grad_norm_(self.online.values.parameters(), config.grad_clip)
