@@ -21,7 +21,7 @@ import numpy as np
 
 from .errors import RunDirectoryError
 from .plotting import plot_learning_curves
-from .run_dir import Run, read_json, read_run, write_csv
+from .run_dir import Run, read_json, read_run, steps_to_threshold, write_csv
 from .stats import mean_interval, probability_of_improvement_interval, stratified_interval
 
 SUMMARY_FIELDS = [
@@ -65,14 +65,6 @@ def _read_text_csv(path: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
-def first_crossing(run: Run, threshold: float) -> tuple[float, float]:
-    """(step, training seconds) of the first evaluation at or above threshold; nan if none."""
-    for row in run.evaluations:
-        if row["mean_return"] >= threshold:
-            return row["step"], _train_seconds(row)
-    return float("nan"), float("nan")
-
-
 def _train_seconds(row: dict) -> float:
     # runs logged before evaluations were timed apart have wall seconds only
     return row.get("train_seconds", row["wall_seconds"])
@@ -113,7 +105,9 @@ def build_report(
             "train_seconds": float(np.mean([_train_seconds(r.evaluations[-1]) for r in runs])),
         }
         if threshold is not None:
-            crossings = np.array([first_crossing(r, threshold) for r in runs])
+            crossings = np.array(
+                [steps_to_threshold(r.evaluations, threshold, "train_seconds") for r in runs]
+            )
             reached = ~np.isnan(crossings[:, 0])
             row["reached"] = f"{int(reached.sum())}/{len(runs)}"
             row["median_steps_to_threshold"] = (
@@ -247,16 +241,3 @@ def _markdown(folder, rows, comparison, threshold, compare, figures) -> str:
 
 def _num(value) -> str:
     return "" if value == "" else f"{value:.0f}"
-
-
-def load_summary(folder: str | os.PathLike) -> list[dict]:
-    """report/summary.csv of a folder, as written by build_report (numbers as floats)."""
-    rows = _read_text_csv(Path(folder) / "report" / "summary.csv")
-    return [{k: _maybe_float(v) for k, v in row.items()} for row in rows]
-
-
-def _maybe_float(text: str):
-    try:
-        return float(text)
-    except ValueError:
-        return text

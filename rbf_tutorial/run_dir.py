@@ -231,11 +231,16 @@ def load_curves(roots) -> list[np.ndarray]:
     return [load_evaluations(root) for root in roots]
 
 
-def steps_to_threshold(evaluations: list[dict], threshold: float) -> tuple[float, float]:
-    """(step, wall seconds) of the first evaluation whose mean return reaches threshold; nan if none."""
+def steps_to_threshold(
+    evaluations: list[dict], threshold: float, seconds: str = "wall_seconds"
+) -> tuple[float, float]:
+    """(step, seconds) of the first evaluation whose mean return reaches threshold; nan if none.
+
+    seconds: the column to report, 'wall_seconds' or 'train_seconds' (runs logged before
+    evaluations were timed apart have wall seconds only, which then stand in)."""
     for row in evaluations:
         if row["mean_return"] >= threshold:
-            return row["step"], row["wall_seconds"]
+            return row["step"], row.get(seconds, row["wall_seconds"])
     return math.nan, math.nan
 
 

@@ -58,18 +58,22 @@ def stratified_interval(
     statistic: pooled scores [..., n] -> [...] (vectorised over the leading axes), e.g. iqm or np.mean.
     With one score in every task there is nothing to resample: the interval is the point.
     """
-    strata = _strata(scores)
-    pooled = np.concatenate(strata)
-    value = float(statistic(pooled))
-    if all(s.size == 1 for s in strata):
-        return Interval(value, value, value)
 
     def pooled_statistic(*samples, axis=-1):
         return statistic(np.concatenate(samples, axis=axis), axis=axis)
 
+    return _percentile_interval(_strata(scores), pooled_statistic, confidence, n_resamples, seed)
+
+
+def _percentile_interval(samples, statistic, confidence, n_resamples, seed) -> Interval:
+    """statistic(*samples) with a percentile interval from resampling each sample separately;
+    with one score in every sample there is nothing to resample: the interval is the point."""
+    value = float(statistic(*samples))
+    if all(s.size == 1 for s in samples):
+        return Interval(value, value, value)
     result = stats.bootstrap(
-        strata,
-        pooled_statistic,
+        samples,
+        statistic,
         n_resamples=n_resamples,
         confidence_level=confidence,
         method="percentile",
@@ -118,16 +122,4 @@ def probability_of_improvement_interval(
             values.append(greater + 0.5 * ties)
         return np.mean(values, axis=0)
 
-    value = float(average_poi(*samples))
-    if all(s.size == 1 for s in samples):
-        return Interval(value, value, value)
-    result = stats.bootstrap(
-        samples,
-        average_poi,
-        n_resamples=n_resamples,
-        confidence_level=confidence,
-        method="percentile",
-        vectorized=True,
-        rng=np.random.default_rng(seed),
-    )
-    return Interval(value, float(result.confidence_interval.low), float(result.confidence_interval.high))
+    return _percentile_interval(samples, average_poi, confidence, n_resamples, seed)
