@@ -107,6 +107,9 @@ class Agent:
         self.num_episodes = 0  # episodes ended (terminated or truncated)
         self._online_params = list(self.online.parameters())
         self._target_params = list(self.target.parameters())
+        # config.compile: the same functions, traced and fused by torch.compile on first use
+        self._losses = torch.compile(self.losses) if config.compile else self.losses
+        self._greedy_net = torch.compile(self.online.greedy) if config.compile else self.online.greedy
 
     # ------------------------------------------------------------------ acting
     def _modes(self, locations_train: bool, values_train: bool) -> None:
@@ -118,7 +121,7 @@ class Agent:
         """obs [B, obs_dim] -> greedy actions [B, A] as numpy, in the current train/eval modes."""
         with torch.inference_mode():
             obs_t = torch.as_tensor(obs, dtype=torch.float32, device=self.device)
-            action, _, _ = self.online.greedy(obs_t)
+            action, _, _ = self._greedy_net(obs_t)
         return action.cpu().numpy()
 
     @property
@@ -200,6 +203,30 @@ class Agent:
         discounts = config.gamma ** batch.steps.astype(np.float32) * (1.0 - batch.terminated)
         return obs, actions, rewards, next_obs, torch.as_tensor(discounts, device=device)
 
+    def losses(
+        self,
+        obs: torch.Tensor,
+        actions: torch.Tensor,
+        rewards: torch.Tensor,
+        next_obs: torch.Tensor,
+        discounts: torch.Tensor,
+        weights: torch.Tensor | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The loss of one batch (batch_tensors' order; weights: PER's importance weights [B] or
+        None) and the new priorities [B] (detached): the part of `update` that torch.compile fuses
+        when config.compile. The networks' train/eval modes are the caller's (see `update`)."""
+        config = self.config
+        target = bootstrap_target(self.online, self.target, next_obs, rewards, discounts, config.double)
+        pred = self.online.q(obs, actions.unsqueeze(1)).squeeze(1)  # [B] or [B, Q]
+        if config.distributional:
+            per_sample = quantile_huber_loss(pred, target, config.kappa, reduction=config.quantile_reduction)
+            priorities = per_sample
+        else:
+            per_sample = td_loss(pred, target, config.td_loss)
+            priorities = (target - pred).abs()
+        loss = per_sample.mean() if weights is None else (per_sample * weights).mean()
+        return loss, priorities.detach()
+
     def update(self) -> torch.Tensor:
         """One gradient step on a sampled batch; returns the loss as a 0-d tensor (no host sync).
 
@@ -214,26 +241,15 @@ class Agent:
         else:
             batch = self.buffer.sample(config.batch_size)
         obs, actions, rewards, next_obs, discounts = self.batch_tensors(batch)
-
+        weights = torch.as_tensor(batch.weights, device=self.device) if config.per else None
         self.online.train()
         self.target.locations.eval()  # no dropout in the target's centroids
         self.target.values.train(config.noisy)  # the target's values are noisy too (DESIGN.md 8.12)
-        target = bootstrap_target(self.online, self.target, next_obs, rewards, discounts, config.double)
-        pred = self.online.q(obs, actions.unsqueeze(1)).squeeze(1)  # [B] or [B, Q]
-        if config.distributional:
-            per_sample = quantile_huber_loss(pred, target, config.kappa, reduction=config.quantile_reduction)
-            priorities = per_sample
-        else:
-            per_sample = td_loss(pred, target, config.td_loss)
-            priorities = (target - pred).abs()
-        if config.per:
-            loss = (per_sample * torch.as_tensor(batch.weights, device=self.device)).mean()
-        else:
-            loss = per_sample.mean()
+        loss, priorities = self._losses(obs, actions, rewards, next_obs, discounts, weights)
 
         self.optimizer.zero_grad(set_to_none=True)
         # the backward pass in the configured precision too (the modules' forwards set it themselves)
-        with matmul_precision(config.matmul_precision):
+        with matmul_precision(self.online.precision):
             loss.backward()
         if config.grad_clip is not None:
             torch.nn.utils.clip_grad_norm_(self.online.values.parameters(), config.grad_clip)
@@ -242,7 +258,7 @@ class Agent:
         with torch.no_grad():  # Polyak averaging, fused over all parameters, in place
             torch._foreach_lerp_(self._target_params, self._online_params, config.tau)
         if config.per:
-            priorities = priorities.detach().cpu().numpy()
+            priorities = priorities.cpu().numpy()
             if not np.all(np.isfinite(priorities)):
                 raise TrainingDiverged(f"non-finite loss in update {self.num_updates + 1}")
             self.buffer.update_priorities(batch.indices, priorities)

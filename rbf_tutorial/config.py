@@ -20,7 +20,11 @@ DUELING_OPERATORS = ("max", "mean", "base_offset")
 TD_LOSSES = ("mse", "huber")
 QUANTILE_REDUCTIONS = ("sum", "mean")
 EXPLORATIONS = ("epsilon", "gaussian")
-MATMUL_PRECISIONS = ("float32", "bf16")
+BOOLEAN_FIELDS = (
+    *("double", "dueling", "per", "distributional", "noisy"),
+    *("fused_adam", "fast_dropout", "compile"),
+)
+MATMUL_PRECISIONS = ("auto", "float32", "bf16")
 
 
 @dataclass
@@ -134,12 +138,16 @@ class Config:
     kernel_block_elements: int | None = 1 << 19
     """Without autograd, large [B, M, N] kernels are built in blocks of about this many entries
     (cache-sized); None builds every kernel in one go."""
+    compile: bool = False
+    """torch.compile the update's loss (forward and backward, fused elementwise kernels) and the
+    greedy action: a few seconds to compile at the start, then faster steps (DESIGN.md 8.27)."""
 
     # --- a numerics lever ---
-    matmul_precision: str = "float32"
-    """'float32', or 'bf16': on the CPU, float32 matrix products computed by oneDNN with bfloat16
-    inside (float32 in and out, relative error about 2e-3), fast on CPUs with bf16 matrix units
-    (AMX, AVX-512 bf16). It changes the numbers, so it is off unless measured to learn as well."""
+    matmul_precision: str = "auto"
+    """'bf16': on the CPU, the MLPs' float32 matrix products computed by oneDNN with bfloat16 inside
+    (float32 in and out, relative error about 2e-3), fast on CPUs with bf16 matrix units (AMX,
+    AVX-512 bf16); 'float32': exact float32; 'auto': bf16 where the CPU has bf16 units, else float32.
+    Measured to learn as well as float32 on Pendulum, 5 seeds (DESIGN.md 8.26). CUDA is unaffected."""
 
     extra: dict[str, Any] = field(default_factory=dict)
     """Free-form notes (why a value was chosen); never read by the agent."""
@@ -236,7 +244,7 @@ class Config:
             "kernel_block_elements",
             "None or a positive integer",
         )
-        for name in ("double", "dueling", "per", "distributional", "noisy", "fused_adam", "fast_dropout"):
+        for name in BOOLEAN_FIELDS:
             need(isinstance(getattr(self, name), bool), name, "True or False")
         need(self.matmul_precision in MATMUL_PRECISIONS, "matmul_precision", f"one of {MATMUL_PRECISIONS}")
         need(self.scale in (*SCALES, CUSTOM), "scale", f"one of {(*SCALES, CUSTOM)}")

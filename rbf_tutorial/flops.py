@@ -7,6 +7,7 @@ import time
 import torch
 
 from .config import Config
+from .networks import matmul_precision
 
 
 def _mlp_flops(sizes: list[int]) -> int:
@@ -47,15 +48,19 @@ def update_flops(config: Config, obs_dim: int, action_dim: int) -> dict[str, flo
     return parts
 
 
-def matmul_rate(m: int = 256, k: int = 512, n: int = 2048, repeats: int = 20) -> float:
-    """float32 matrix-product rate of this machine in FLOP/s (median of repeats)."""
+def matmul_rate(
+    m: int = 256, k: int = 512, n: int = 2048, repeats: int = 20, precision: str = "float32"
+) -> float:
+    """float32 matrix-product rate of this machine in FLOP/s (median of repeats), computed as
+    `precision` says ('float32', or 'bf16' inside: Config.matmul_precision)."""
     a, b = torch.randn(m, k), torch.randn(k, n)
-    for _ in range(3):
-        a @ b
     times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        a @ b
-        times.append(time.perf_counter() - t)
+    with matmul_precision(precision):
+        for _ in range(3):
+            a @ b
+        for _ in range(repeats):
+            t = time.perf_counter()
+            a @ b
+            times.append(time.perf_counter() - t)
     times.sort()
     return 2 * m * k * n / times[len(times) // 2]

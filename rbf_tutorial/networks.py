@@ -16,11 +16,24 @@ from .config import Config
 from .rbf import greedy_action, rbf_q
 
 
+def cpu_has_bf16_units() -> bool:
+    """True when this CPU multiplies bfloat16 matrices in hardware (AVX-512 BF16 or AMX)."""
+    return bool(torch.cpu._is_avx512_bf16_supported() or torch.cpu._is_amx_tile_supported())
+
+
+def resolve_matmul_precision(precision: str) -> str:
+    """Config.matmul_precision as run here: 'auto' is 'bf16' on CPUs with bf16 units, else 'float32'."""
+    if precision == "auto":
+        return "bf16" if cpu_has_bf16_units() else "float32"
+    return precision
+
+
 @contextmanager
 def matmul_precision(precision: str) -> Iterator[None]:
     """Within the block, float32 matrix products on the CPU run as `precision` says ('float32', or
     'bf16': bfloat16 inside, float32 in and out). Only the two modules' MLPs use it: the RBF kernel
     computes distances as ||a||^2 + ||c||^2 - 2 a.c, whose cancellation bfloat16 cannot afford."""
+    precision = resolve_matmul_precision(precision)
     if precision == "float32":
         yield
         return
@@ -261,6 +274,7 @@ class RBFQNetwork(nn.Module):
         self.beta = float(config.beta)
         self.distributional = bool(config.distributional)
         self.block_elements = config.kernel_block_elements
+        self.precision = resolve_matmul_precision(config.matmul_precision)
         self.locations = CentroidLocations(
             obs_dim,
             action_low,
@@ -269,7 +283,7 @@ class RBFQNetwork(nn.Module):
             config.location_hidden,
             config.location_dropout,
             config.fast_dropout,
-            config.matmul_precision,
+            self.precision,
         )
         self.values = CentroidValues(
             obs_dim,
@@ -280,7 +294,7 @@ class RBFQNetwork(nn.Module):
             config.dueling_operator,
             config.noisy,
             config.noisy_sigma0,
-            config.matmul_precision,
+            self.precision,
         )
 
     def q(self, obs: Tensor, actions: Tensor) -> Tensor:

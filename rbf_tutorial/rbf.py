@@ -84,6 +84,17 @@ def rbf_q(
             "values must have shape [B, N] or [B, N, Q] matching centroids [B, N, A] = "
             f"{tuple(centroids.shape)}, got {tuple(values.shape)}"
         )
+    return _mix(centroids, values, actions, beta, block_elements, at_centroids=False)
+
+
+def _mix(
+    centroids: Tensor,
+    values: Tensor,
+    actions: Tensor,
+    beta: float,
+    block_elements: int | None,
+    at_centroids: bool,
+) -> Tensor:
     mixed = values.unsqueeze(-1) if values.ndim == 2 else values
     if _needs_grad(centroids, values, actions):
         out = torch.bmm(rbf_weights(centroids, actions, beta), mixed)
@@ -96,17 +107,26 @@ def rbf_q(
         rows = centroids.shape[0] if small else max(1, block_elements // per_state)
         out = torch.cat(
             [
-                _mix_no_grad(centroids[i : i + rows], mixed[i : i + rows], actions[i : i + rows], beta)
+                _mix_no_grad(
+                    centroids[i : i + rows], mixed[i : i + rows], actions[i : i + rows], beta, at_centroids
+                )
                 for i in range(0, centroids.shape[0], rows)
             ]
         )
     return out.squeeze(-1) if values.ndim == 2 else out
 
 
-def _mix_no_grad(centroids: Tensor, values: Tensor, actions: Tensor, beta: float) -> Tensor:
+def _mix_no_grad(
+    centroids: Tensor, values: Tensor, actions: Tensor, beta: float, at_centroids: bool = False
+) -> Tensor:
     # The softmax unnormalised, in place, then one division: fewer passes over [B, M, N].
     logits = rbf_distances(centroids, actions).mul_(-beta)
-    kernel = logits.sub_(logits.amax(-1, keepdim=True)).exp_()
+    if not at_centroids:
+        logits.sub_(logits.amax(-1, keepdim=True))
+    # at_centroids (actions are the centroids): row m holds its own centroid at distance
+    # sqrt(DISTANCE_EPS), so its largest logit is about 0 and every logit is <= 0: exp cannot overflow
+    # and the row sum is >= ~1, never 0. Softmax ignores a constant shift, so the max pass is skipped.
+    kernel = logits.exp_()
     return torch.bmm(kernel, values).div_(kernel.sum(-1, keepdim=True))
 
 
@@ -117,9 +137,13 @@ def q_at_centroids(
 
     centroids [B, N, A], values [B, N] -> Q [B, N] (entry m is Q(s, a_m(s))).
     """
-    if values.ndim != 2:
-        raise ValueError(f"values must have shape [B, N] (scalar values), got {tuple(values.shape)}")
-    return rbf_q(centroids, values, centroids, beta, block_elements)
+    _check("centroids", centroids, 3, "[batch, n_centroids, action_dim]")
+    if values.shape != centroids.shape[:2]:
+        raise ValueError(
+            f"values must have shape [B, N] = {tuple(centroids.shape[:2])} (scalar values), "
+            f"got {tuple(values.shape)}"
+        )
+    return _mix(centroids, values, centroids, beta, block_elements, at_centroids=True)
 
 
 def greedy_action(

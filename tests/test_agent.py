@@ -137,3 +137,46 @@ def test_bf16_matmul_precision_is_close_to_float32_and_scoped():
     assert torch.backends.mkldnn.matmul.fp32_precision == before  # ... and leave the setting as it was
     with pytest.raises(ValueError, match="matmul_precision"):
         toy_config(matmul_precision="fp8")
+
+
+def test_auto_matmul_precision_is_bf16_only_where_the_cpu_has_bf16_units(monkeypatch):
+    import rbf_tutorial.networks as networks
+
+    for has_units, expected in ((True, "bf16"), (False, "float32")):
+        monkeypatch.setattr(networks, "cpu_has_bf16_units", lambda has=has_units: has)
+        agent = RBFDQN(toy_config(matmul_precision="auto"), TargetReach(), seed=0)
+        assert agent.online.precision == agent.online.values.precision == expected
+        assert agent.online.locations.precision == expected
+        with networks.matmul_precision("auto"):
+            inside = torch.backends.mkldnn.matmul.fp32_precision
+            assert inside in (("bf16",) if has_units else ("none", "ieee"))
+    for explicit in ("float32", "bf16"):
+        agent = RBFDQN(toy_config(matmul_precision=explicit), TargetReach(), seed=0)
+        assert agent.online.precision == explicit
+    assert toy_config().matmul_precision == "auto"  # the default
+
+
+@pytest.mark.parametrize("variant", ["vanilla", "rainbow"])
+def test_compiled_losses_and_greedy_equal_eager(variant):
+    """config.compile traces the same functions: the same loss, priorities and greedy actions (up to
+    float reassociation), and training runs through it."""
+    config = toy_config(variant, matmul_precision="float32", location_dropout=0.0)
+    eager = RBFDQN(config, TargetReach(), seed=0)
+    compiled = RBFDQN(dataclasses.replace(config, compile=True), TargetReach(), seed=0)
+    compiled.online.load_state_dict(eager.online.state_dict())
+    compiled.target.load_state_dict(eager.target.state_dict())
+    gen = torch.Generator().manual_seed(0)
+    obs, next_obs = torch.rand(32, 2, generator=gen) * 2 - 1, torch.rand(32, 2, generator=gen) * 2 - 1
+    actions = torch.rand(32, 2, generator=gen) * torch.tensor([2.0, 5.0]) + torch.tensor([-3.0, 0.0])
+    rewards, discounts = torch.randn(32, generator=gen), torch.full((32,), 0.99)
+    for agent in (eager, compiled):
+        agent.online.train()
+        agent.target.eval()
+    loss, priorities = eager.losses(obs, actions, rewards, next_obs, discounts)
+    loss_c, priorities_c = compiled._losses(obs, actions, rewards, next_obs, discounts)
+    torch.testing.assert_close(loss_c, loss, rtol=1e-4, atol=1e-5)
+    torch.testing.assert_close(priorities_c, priorities, rtol=1e-4, atol=1e-5)
+    probe = np.random.default_rng(1).uniform(-1, 1, size=(16, 2)).astype(np.float32)
+    np.testing.assert_allclose(compiled.predict(probe)[0], eager.predict(probe)[0], rtol=1e-4, atol=1e-5)
+    compiled.learn(60, progress_bar=False)
+    assert compiled.num_updates > 0 and np.isfinite(compiled.evaluate(2)).all()

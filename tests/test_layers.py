@@ -47,6 +47,9 @@ LAYER = {name: i for i, layer in enumerate(LAYERS) for name in layer}
 THIRD_PARTY_PRIVATE = {
     ("agent", "torch._foreach_lerp_"),  # torch's fused in-place lerp over a list of tensors
     ("render", "renderer._get_viewer"),  # gymnasium's MujocoRenderer: no public handle on the scene
+    # torch's CPU feature probes (the public get_cpu_capability() says AVX512, not its bf16 units)
+    ("networks", "torch.cpu._is_avx512_bf16_supported"),
+    ("networks", "torch.cpu._is_amx_tile_supported"),
 }
 
 

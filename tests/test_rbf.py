@@ -144,3 +144,18 @@ def test_blocked_no_grad_kernel_equals_one_block(monkeypatch):
         blocked = rbf.rbf_q(c, v, a, 0.7)
     torch.testing.assert_close(blocked, whole)
     torch.testing.assert_close(whole, rbf_q(c.requires_grad_(), v, a, 0.7).detach(), rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("beta, scale", [(1.3, 1.0), (50.0, 3.0), (2000.0, 10.0)])
+def test_q_at_centroids_skips_the_max_pass_safely(beta, scale):
+    """Without autograd, Q at the centroids skips softmax's max subtraction (each row's own centroid
+    sits at distance ~0, so no logit exceeds ~0 and no row sums to 0): still eq. 1 in float64, even
+    where every other centroid's weight underflows, and equal to the general path."""
+    c, v = torch.randn(4, 6, 3) * scale, torch.randn(4, 6)
+    q_ref = np.einsum("bmn,bn->bm", brute_weights(c, c, beta), v.double().numpy())
+    with torch.no_grad():
+        fast = q_at_centroids(c, v, beta)
+        general = rbf_q(c, v, c.clone(), beta)
+    assert torch.isfinite(fast).all()
+    np.testing.assert_allclose(fast.numpy(), q_ref, rtol=1e-4, atol=1e-5)
+    torch.testing.assert_close(fast, general, rtol=1e-5, atol=1e-6)
