@@ -1,13 +1,15 @@
 """Where the time of one update and of one acting step goes: torch.profiler over a few hundred calls.
 
     python benchmarks/profile_update.py [--cases Pendulum-v1:vanilla:cpu Pendulum-v1:rainbow:cpu]
-        [--repeats 200] [--threads 1] [--precision float32] [--top 12]
+        [--repeats 200] [--threads 1] [--precision auto] [--top 12]
 
 For each case: an agent built from the preset (seed 0, a buffer of random transitions), a warm-up,
 then `repeats` updates and `repeats` exploring `act` calls under the profiler. Operators are
 grouped by name and ranked by self CPU time (time inside the operator, not its children); the
 share of the profiled wall time that no operator accounts for is Python and dispatch overhead.
-Writes data/benchmarks/profile.csv (every operator above 0.5%) and prints the top of each table.
+Then `repeats` steps of the training loop (act, env.step, observe, update; no logging), timed per
+call. Writes data/benchmarks/profile.csv (every operator above 0.5% of its call, and the four
+calls of a training step) and prints the top of each table.
 """
 
 from __future__ import annotations
@@ -40,6 +42,26 @@ def profiled(call, repeats: int) -> tuple[list, float, int]:
     return events, wall, sum(e.count for e in events) // repeats
 
 
+def step_breakdown(agent, steps: int) -> dict[str, float]:
+    """Milliseconds per training step in each of its four calls, the trainer's loop without logs."""
+    parts = dict.fromkeys(("env.step", "agent.act", "agent.observe", "agent.update"), 0.0)
+    obs, _ = agent.env.reset(seed=agent.begin_episode())
+    for _ in range(steps):
+        t0 = time.perf_counter()
+        action = agent.act(obs)
+        t1 = time.perf_counter()
+        next_obs, reward, terminated, truncated, _ = agent.env.step(action)
+        t2 = time.perf_counter()
+        agent.observe(obs, action, reward, next_obs, terminated, truncated)
+        t3 = time.perf_counter()
+        agent.update()
+        t4 = time.perf_counter()
+        for name, seconds in zip(parts, (t2 - t1, t1 - t0, t3 - t2, t4 - t3)):
+            parts[name] += seconds
+        obs = agent.env.reset(seed=agent.begin_episode())[0] if terminated or truncated else next_obs
+    return {name: 1e3 * seconds / steps for name, seconds in parts.items()}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -47,7 +69,7 @@ def main() -> None:
     parser.add_argument("--cases", nargs="+", default=["Pendulum-v1:vanilla:cpu", "Pendulum-v1:rainbow:cpu"])
     parser.add_argument("--repeats", type=int, default=200)
     parser.add_argument("--threads", type=int, default=1)
-    parser.add_argument("--precision", default="float32", choices=["float32", "bf16"])
+    parser.add_argument("--precision", default="auto", choices=["auto", "float32", "bf16"])
     parser.add_argument("--top", type=int, default=12)
     parser.add_argument("--out", default="data/benchmarks/profile.csv")
     args = parser.parse_args()
@@ -66,7 +88,7 @@ def main() -> None:
             print(
                 f"\n{case} {what}: {wall * 1e3:.3f} ms per call, {n_ops} operator calls, "
                 f"{100 * in_ops / total_us:.0f}% of it inside operators ({args.threads} thread(s), "
-                f"{args.precision})"
+                f"matmul precision {agent.online.precision})"
             )
             print(f"  {'operator':<44}{'us/call':>9}{'share':>8}{'calls':>7}")
             ranked = sorted(events, key=lambda e: -e.self_cpu_time_total)
@@ -79,7 +101,7 @@ def main() -> None:
                             "case": case,
                             "what": what,
                             "threads": args.threads,
-                            "precision": args.precision,
+                            "precision": agent.online.precision,
                             "operator": e.key,
                             "us_per_call": round(us, 1),
                             "share": round(share, 4),
@@ -95,12 +117,32 @@ def main() -> None:
                     "case": case,
                     "what": what,
                     "threads": args.threads,
-                    "precision": args.precision,
+                    "precision": agent.online.precision,
                     "operator": "(outside operators: Python, dispatch)",
                     "us_per_call": round(total_us - in_ops, 1),
                     "share": round(1 - in_ops / total_us, 4),
                     "calls_per_call": n_ops,
                     "ms_per_call_total": round(wall * 1e3, 3),
+                }
+            )
+        breakdown = step_breakdown(agent, args.repeats)
+        total = sum(breakdown.values())
+        print(
+            f"\n{case} one training step: {total:.2f} ms = "
+            + ", ".join(f"{name} {ms:.2f}" for name, ms in breakdown.items())
+        )
+        for name, ms in breakdown.items():
+            rows.append(
+                {
+                    "case": case,
+                    "what": "training step",
+                    "threads": args.threads,
+                    "precision": agent.online.precision,
+                    "operator": name,
+                    "us_per_call": round(1e3 * ms, 1),
+                    "share": round(ms / total, 4),
+                    "calls_per_call": 1,
+                    "ms_per_call_total": round(total, 3),
                 }
             )
         agent.env.close()

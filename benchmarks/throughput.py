@@ -54,8 +54,11 @@ def main() -> None:
     parser.add_argument("--tasks", nargs="+", default=["Pendulum-v1", "Hopper-v5"])
     parser.add_argument("--steps", type=int, default=1500)
     parser.add_argument("--warmup", type=int, default=500)
+    parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
     parser.add_argument("--out", default="data/benchmarks/throughput.csv")
     args = parser.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
     print(f"torch threads: {torch.get_num_threads()} (all agents)")
     rows = []
     for task in args.tasks:

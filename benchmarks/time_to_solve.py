@@ -5,6 +5,8 @@ seeds 0 to 4, with the same evaluation start states (the same evaluation seeds) 
     python benchmarks/time_to_solve.py [--variant rainbow] [--seeds 0 1 2 3 4] [--max-steps 20000]
 
 Seconds are training time: the time spent in the evaluations themselves is excluded for both.
+For two agents side by side on a 2-core machine, run one process per agent with one thread each
+(OMP_NUM_THREADS=1 ... --agents sac, and ... --agents ours); the rows record the thread count.
 Writes data/benchmarks/time_to_solve.csv.
 """
 
@@ -108,7 +110,13 @@ def main() -> None:
         for name, fn in (candidates[agent] for agent in args.agents):
             step, seconds = fn()
             rows.append(
-                {"agent": name, "seed": seed, "steps_to_solve": step, "seconds_to_solve": round(seconds, 1)}
+                {
+                    "agent": name,
+                    "seed": seed,
+                    "steps_to_solve": step,
+                    "seconds_to_solve": round(seconds, 1),
+                    "threads": torch.get_num_threads(),
+                }
             )
             print(f"seed {seed}  {name:<26} steps {step:>7}  seconds {seconds:>7.1f}", flush=True)
     for name in dict.fromkeys(r["agent"] for r in rows):

@@ -9,7 +9,6 @@ traceback. --debug prints the traceback of every error.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import sys
 import traceback
@@ -18,7 +17,6 @@ from pathlib import Path
 from .config import SCALES
 from .envs import TASKS
 from .errors import ConfigError, RBFTutorialError
-from .presets import preset
 from .rbfdqn import RBFDQN
 from .render import render_rollout
 from .run_dir import RunDirectory, summarize
@@ -88,6 +86,14 @@ def _parser() -> argparse.ArgumentParser:
         type=_positive_int,
         default=100,
         help="greedy episodes of the final evaluation (default 100)",
+    )
+    train.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a Config field (a JSON value, e.g. compile=true, lr=1e-4); repeatable; the run "
+        "directory's name then carries it, as a sweep's trials do",
     )
     train.add_argument("--no-video", action="store_true", help="skip the rollout video")
     train.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -173,11 +179,18 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def cmd_train(args) -> int:
-    config = preset(args.task, args.variant, args.scale)
-    if args.steps:  # the run's length is its budget: PER's beta anneals over it
-        config = dataclasses.replace(config, total_steps=args.steps)
+    from .sweep import Sweep, parse_overrides
+
+    overrides = parse_overrides(args.set)
+    for key, values in overrides.items():
+        if len(values) != 1:
+            raise ConfigError(f"--set {key}: train takes one value per field, got {values} (a grid: sweep)")
+    # a one-trial grid: the same checks, config and run-directory name as a sweep's trial
+    grid = Sweep([args.task], [args.variant], [args.seed], args.scale, args.steps, overrides)
+    trial = grid.trials()[0]
+    config = trial.config()
     steps = config.total_steps
-    run = RunDirectory(Path(args.out) / f"{args.task}_{args.variant}_{args.scale}_seed{args.seed}")
+    run = RunDirectory(Path(args.out) / trial.name)
     print(
         f"training {args.variant} on {args.task} at {args.scale} scale, seed {args.seed}, "
         f"{steps} steps -> {run.root}"

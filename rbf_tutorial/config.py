@@ -140,14 +140,14 @@ class Config:
     (cache-sized); None builds every kernel in one go."""
     compile: bool = False
     """torch.compile the update's loss (forward and backward, fused elementwise kernels) and the
-    greedy action: a few seconds to compile at the start, then faster steps (DESIGN.md 8.27)."""
+    greedy action: a few seconds to compile at the start, then faster steps (DESIGN.md 8.28)."""
 
     # --- a numerics lever ---
     matmul_precision: str = "auto"
     """'bf16': on the CPU, the MLPs' float32 matrix products computed by oneDNN with bfloat16 inside
     (float32 in and out, relative error about 2e-3), fast on CPUs with bf16 matrix units (AMX,
     AVX-512 bf16); 'float32': exact float32; 'auto': bf16 where the CPU has bf16 units, else float32.
-    Measured to learn as well as float32 on Pendulum, 5 seeds (DESIGN.md 8.26). CUDA is unaffected."""
+    Measured to learn as well as float32 on Pendulum, 5 seeds (DESIGN.md 8.27). CUDA is unaffected."""
 
     extra: dict[str, Any] = field(default_factory=dict)
     """Free-form notes (why a value was chosen); never read by the agent."""

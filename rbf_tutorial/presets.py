@@ -87,11 +87,13 @@ CPU_STEPS = {
     "Ant-v5": 300_000,
     "Humanoid-v5": 300_000,
 }
-CPU_SIZES = dict(value_hidden=(256, 256), location_hidden=(256,), n_quantiles=32)
+CPU_SIZES = dict(value_hidden=(256, 256), location_hidden=(256,), n_quantiles=16, batch_size=128)
 CPU_CENTROIDS = {100: 50, 500: 100}
 CPU_NOTES = {
-    "sizes": "value 2x256, location 1x256, Q=32, N halved (100->50) or /5 (500->100): 1/5 to 1/10 "
-    "of the paper's FLOPs per scalar update, 1/17 to 1/48 per distributional one (DESIGN.md §7)",
+    "sizes": "value 2x256, location 1x256, N halved (100->50) or /5 (500->100): 1/5 to 1/10 of the "
+    "paper's FLOPs per scalar update at batch 256 (DESIGN.md §7); Q=16 and batch 128 chosen by a "
+    "5-seed search on Pendulum for the shortest training seconds to -200 "
+    "(data/pendulum_cpu_sizes_sweep/, data/pendulum_cpu_batch_vanilla_sweep/)",
     "total_steps": "Pendulum: -200 reached by 6k to 8k steps in the first measured runs, so 10k; "
     "MuJoCo: 300k, a few hours here",
 }

@@ -67,6 +67,9 @@ def test_train_evaluate_render_every_task_at_quick_scale(task, tmp_path, capsys)
         (["train", "Nope-v0"], "no preset for task"),
         (["train", "--variant", "magic"], "unknown variant"),
         (["evaluate", "/no/such/file.pt"], "no checkpoint"),
+        (["train", "--set", "learning_rate=1e-3"], "Config has no field 'learning_rate'"),
+        (["train", "--set", "lr=1e-3,1e-4"], "train takes one value per field"),
+        (["train", "--set", "batch_size=many"], "expected a int"),
     ],
 )
 def test_errors_are_one_readable_line(argv, match):
@@ -75,6 +78,17 @@ def test_errors_are_one_readable_line(argv, match):
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and lines[0].startswith("error: ") and match in lines[0], proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_train_set_overrides_config_fields_and_names_the_run(tmp_path):
+    out = tmp_path / "runs"
+    argv = ["train", "Pendulum-v1", "--variant", "vanilla", "--scale", "quick", "--out", str(out)]
+    argv += ["--set", "lr=0.001", "--set", "matmul_precision=float32", "--steps", "100"]
+    assert main([*argv, "--final-episodes", "1", "--quiet", "--no-video"]) == 0
+    (run,) = out.iterdir()
+    assert run.name == "Pendulum-v1_vanilla_quick_lr=0.001_matmul_precision=float32_seed0"
+    config = json.loads((run / "config.json").read_text())
+    assert config["lr"] == 0.001 and config["matmul_precision"] == "float32" and config["total_steps"] == 100
 
 
 def test_help_on_each_command(capsys):

@@ -50,7 +50,8 @@ def test_paper_scale_is_the_papers_table(task):
 def test_cpu_scale_cuts_sizes_and_steps_but_keeps_rates(task):
     paper, cpu = preset(task, "rainbow", "paper"), preset(task, "rainbow", "cpu")
     assert cpu.n_centroids == {100: 50, 500: 100}[paper.n_centroids]
-    assert cpu.value_hidden == (256, 256) and cpu.location_hidden == (256,) and cpu.n_quantiles == 32
+    assert cpu.value_hidden == (256, 256) and cpu.location_hidden == (256,) and cpu.n_quantiles == 16
+    assert cpu.batch_size == 128 < paper.batch_size == 256  # a measured choice (presets.CPU_NOTES)
     assert cpu.total_steps == CPU_STEPS[task]
     assert cpu.buffer_size == min(paper.buffer_size, CPU_STEPS[task]) <= cpu.total_steps
     for name in (
@@ -59,7 +60,6 @@ def test_cpu_scale_cuts_sizes_and_steps_but_keeps_rates(task):
         "lr_location",
         "reward_clip",
         "steps_per_episode",
-        "batch_size",
         "gamma",
         "tau",
     ):
