@@ -2,8 +2,8 @@
 
     python benchmarks/levers.py [--cases Pendulum-v1:vanilla:cpu Hopper-v5:rainbow:cpu ...] [--threads 1]
 
-Each lever is a Config field; for each case the update is timed
-with the lever off and on, on two agents built alike (same seed, same filled buffer) but for it:
+Each lever is a Config field; for each case the update is timed with the lever off and on, on two
+agents built alike (same seed, same filled buffer) but for it, their updates alternating:
 - kernel_block_elements: the [B, N, N] argmax kernel built in cache-sized blocks of states (off: None);
 - fused_adam: one fused kernel over all parameters instead of the per-parameter loop;
 - fast_dropout: a uniform_-and-compare mask instead of nn.Dropout's bernoulli_;
@@ -25,7 +25,7 @@ import time
 from pathlib import Path
 
 import torch
-from common import fill, time_updates
+from common import fill
 
 from rbf_tutorial import RBFDQN, Config, preset
 from rbf_tutorial.rbf import q_at_centroids, rbf_q
@@ -42,16 +42,31 @@ LEVERS = {
 """lever -> (Config field, value off, value on)."""
 
 
-def timed(config: Config, repeats: int) -> tuple[float, float]:
-    """(median seconds per update, seconds of the first update: compile time included)."""
-    agent = RBFDQN(config, seed=0, device="cpu")
-    fill(agent, 2 * config.batch_size)
-    start = time.perf_counter()
-    agent.update()
-    first = time.perf_counter() - start
-    seconds = time_updates(agent, repeats)
-    agent.env.close()
-    return seconds, first
+def timed_pair(off: Config, on: Config, repeats: int) -> tuple[float, float, float, float]:
+    """(median seconds per update off, on, first update's seconds off, on: compile time included).
+
+    The two agents' updates alternate, so that a slower or faster spell of the machine falls on
+    both alike."""
+    agents = []
+    firsts = []
+    for config in (off, on):
+        agent = RBFDQN(config, seed=0, device="cpu")
+        fill(agent, 2 * config.batch_size)
+        start = time.perf_counter()
+        agent.update()
+        firsts.append(time.perf_counter() - start)
+        for _ in range(3):
+            agent.update()
+        agents.append(agent)
+    samples: list[list[float]] = [[], []]
+    for _ in range(repeats):
+        for agent, times in zip(agents, samples):
+            start = time.perf_counter()
+            agent.update()
+            times.append(time.perf_counter() - start)
+    for agent in agents:
+        agent.env.close()
+    return statistics.median(samples[0]), statistics.median(samples[1]), firsts[0], firsts[1]
 
 
 def kernel_rows(repeats: int) -> list[dict]:
@@ -116,8 +131,11 @@ def main() -> None:
         task, variant, scale = case.split(":")
         config = preset(task, variant, scale)
         for lever, (field, off_value, on_value) in LEVERS.items():
-            off, first_off = timed(dataclasses.replace(config, **{field: off_value}), args.repeats)
-            on, first_on = timed(dataclasses.replace(config, **{field: on_value}), args.repeats)
+            off, on, first_off, first_on = timed_pair(
+                dataclasses.replace(config, **{field: off_value}),
+                dataclasses.replace(config, **{field: on_value}),
+                args.repeats,
+            )
             rows.append(
                 {
                     "case": case,

@@ -4,7 +4,8 @@
         [--repeats 200] [--threads 1] [--precision auto] [--top 12]
 
 For each case: an agent built from the preset (seed 0, a buffer of random transitions), a warm-up,
-then `repeats` updates and `repeats` exploring `act` calls under the profiler. Operators are
+then `repeats` updates and `repeats` greedy `act` calls (the network's part of acting) under the
+profiler. Operators are
 grouped by name and ranked by self CPU time (time inside the operator, not its children); the
 share of the profiled wall time that no operator accounts for is Python and dispatch overhead.
 Then `repeats` steps of the training loop (act, env.step, observe, update; no logging), timed per
@@ -40,6 +41,21 @@ def profiled(call, repeats: int) -> tuple[list, float, int]:
     events = [e for e in prof.key_averages() if e.self_cpu_time_total > 0]
     # top-level operator calls (children of other aten ops excluded) = dispatcher round trips
     return events, wall, sum(e.count for e in events) // repeats
+
+
+KINDS = {
+    "matrix products": ("aten::addmm", "aten::mm", "aten::bmm", "aten::baddbmm"),
+    "optimizer and Polyak": ("Adam", "aten::_fused_adam_", "aten::lerp_", "aten::_foreach_lerp_"),
+    "copies and conversions": ("aten::copy_", "aten::_to_copy", "aten::to", "aten::clone", "aten::cat"),
+    "random draws (dropout)": ("aten::uniform_", "aten::bernoulli_", "aten::normal_"),
+}
+
+
+def kind_of(operator: str) -> str:
+    for kind, names in KINDS.items():
+        if any(operator == name or (name == "Adam" and "Adam" in operator) for name in names):
+            return kind
+    return "other operators (elementwise, reductions)"
 
 
 def step_breakdown(agent, steps: int) -> dict[str, float]:
@@ -81,7 +97,9 @@ def main() -> None:
         agent = RBFDQN(config, seed=0, device="cpu")
         fill(agent, 2 * config.batch_size + config.n_step)
         obs = np.asarray(agent.env.reset(seed=0)[0], dtype=np.float32)
-        for what, call in (("update", agent.update), ("act", lambda: agent.act(obs))):
+        # acting's network cost: the greedy action (explore=False; early in a run most exploring
+        # actions are uniform draws that skip the network)
+        for what, call in (("update", agent.update), ("act", lambda: agent.act(obs, explore=False))):
             events, wall, n_ops = profiled(call, args.repeats)
             total_us = wall * 1e6
             in_ops = sum(e.self_cpu_time_total for e in events) / args.repeats
@@ -109,6 +127,25 @@ def main() -> None:
                             "ms_per_call_total": round(wall * 1e3, 3),
                         }
                     )
+            kinds: dict[str, float] = {}
+            for e in events:
+                kinds[kind_of(e.key)] = kinds.get(kind_of(e.key), 0.0) + e.self_cpu_time_total / args.repeats
+            kinds["Python and dispatch (outside operators)"] = total_us - in_ops
+            print("  by kind: " + ", ".join(f"{k} {100 * us / total_us:.0f}%" for k, us in kinds.items()))
+            for kind, us in kinds.items():
+                rows.append(
+                    {
+                        "case": case,
+                        "what": f"{what} by kind",
+                        "threads": args.threads,
+                        "precision": agent.online.precision,
+                        "operator": kind,
+                        "us_per_call": round(us, 1),
+                        "share": round(us / total_us, 4),
+                        "calls_per_call": "",
+                        "ms_per_call_total": round(wall * 1e3, 3),
+                    }
+                )
             for e in ranked[: args.top]:
                 us = e.self_cpu_time_total / args.repeats
                 print(f"  {e.key:<44}{us:>9.1f}{100 * us / total_us:>7.1f}%{e.count / args.repeats:>7.1f}")

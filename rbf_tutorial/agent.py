@@ -107,9 +107,12 @@ class Agent:
         self.num_episodes = 0  # episodes ended (terminated or truncated)
         self._online_params = list(self.online.parameters())
         self._target_params = list(self.target.parameters())
-        # config.compile: the same functions, traced and fused by torch.compile on first use
-        self._losses = torch.compile(self.losses) if config.compile else self.losses
-        self._greedy_net = torch.compile(self.online.greedy) if config.compile else self.online.greedy
+        # config.compile: the same functions, traced and fused by torch.compile on first use, each
+        # one graph run under the matmul precision switch (DESIGN.md 8.28)
+        self._losses, self._greedy_net = self.losses, self.online.greedy
+        if config.compile:
+            self._losses = _under_precision(torch.compile(self.losses), self.online.precision)
+            self._greedy_net = _under_precision(torch.compile(self.online.greedy), self.online.precision)
 
     # ------------------------------------------------------------------ acting
     def _modes(self, locations_train: bool, values_train: bool) -> None:
@@ -396,6 +399,16 @@ class Agent:
         if load_buffer:
             agent.load_buffer(buffer_path(path))
         return agent
+
+
+def _under_precision(function, precision: str):
+    """function called with the matmul precision switch set around it (for compiled graphs)."""
+
+    def call(*args, **kwargs):
+        with matmul_precision(precision):
+            return function(*args, **kwargs)
+
+    return call
 
 
 def _plain_ints(value):

@@ -82,6 +82,13 @@ def _parser() -> argparse.ArgumentParser:
     )
     train.add_argument("--device", default="auto", help="auto (CUDA when present), cpu or cuda")
     train.add_argument(
+        "--threads",
+        type=_positive_int,
+        default=None,
+        help="torch CPU threads (default: 1 at quick and cpu scale, measured faster there than 2; "
+        "torch's default at paper scale)",
+    )
+    train.add_argument(
         "--final-episodes",
         type=_positive_int,
         default=100,
@@ -190,10 +197,15 @@ def cmd_train(args) -> int:
     trial = grid.trials()[0]
     config = trial.config()
     steps = config.total_steps
+    threads = args.threads or (1 if args.scale in ("quick", "cpu") else None)
+    if threads:  # data/benchmarks/throughput*.csv: at cpu scale one thread beats two
+        import torch
+
+        torch.set_num_threads(threads)
     run = RunDirectory(Path(args.out) / trial.name)
     print(
         f"training {args.variant} on {args.task} at {args.scale} scale, seed {args.seed}, "
-        f"{steps} steps -> {run.root}"
+        f"{steps} steps, {threads or 'all'} torch thread(s) -> {run.root}"
     )
     agent = RBFDQN(config, seed=args.seed, device=args.device)
     agent.learn(

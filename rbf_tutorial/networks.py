@@ -34,7 +34,9 @@ def matmul_precision(precision: str) -> Iterator[None]:
     'bf16': bfloat16 inside, float32 in and out). Only the two modules' MLPs use it: the RBF kernel
     computes distances as ||a||^2 + ||c||^2 - 2 a.c, whose cancellation bfloat16 cannot afford."""
     precision = resolve_matmul_precision(precision)
-    if precision == "float32":
+    if precision == "float32" or torch.compiler.is_compiling():
+        # inside a compiled graph the switch cannot be traced: Agent sets it around the whole
+        # compiled call instead (the kernel's distances are then computed without a product)
         yield
         return
     previous = torch.backends.mkldnn.matmul.fp32_precision

@@ -43,6 +43,12 @@ def rbf_distances(centroids: Tensor, actions: Tensor) -> Tensor:
     centroids [B, N, A], actions [B, M, A] -> distances [B, M, N].
     """
     _check_pair(centroids, actions)
+    if torch.compiler.is_compiling():
+        # Under torch.compile (Config.compile) the direct form, which the compiler fuses into one
+        # pass without materialising [B, M, N, A]: no matrix product, so no cancellation and no
+        # precision switch can reach it.
+        difference = actions.unsqueeze(2) - centroids.unsqueeze(1)  # [B, M, N, A]
+        return torch.sqrt(difference.square().sum(-1) + DISTANCE_EPS)
     # ||a||^2 + ||c||^2 - 2 a.c as one batched matrix product: no [B, M, N, A] intermediate.
     centroid_sq = (centroids * centroids).sum(-1).unsqueeze(1)  # [B, 1, N]
     action_sq = (actions * actions).sum(-1, keepdim=True)  # [B, M, 1]

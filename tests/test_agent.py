@@ -156,11 +156,14 @@ def test_auto_matmul_precision_is_bf16_only_where_the_cpu_has_bf16_units(monkeyp
     assert toy_config().matmul_precision == "auto"  # the default
 
 
-@pytest.mark.parametrize("variant", ["vanilla", "rainbow"])
-def test_compiled_losses_and_greedy_equal_eager(variant):
+@pytest.mark.parametrize(
+    "variant, precision", [("vanilla", "float32"), ("rainbow", "float32"), ("rainbow", "bf16")]
+)
+def test_compiled_losses_and_greedy_equal_eager(variant, precision):
     """config.compile traces the same functions: the same loss, priorities and greedy actions (up to
-    float reassociation), and training runs through it."""
-    config = toy_config(variant, matmul_precision="float32", location_dropout=0.0)
+    float reassociation, or bf16 rounding), and training runs through it."""
+    config = toy_config(variant, matmul_precision=precision, location_dropout=0.0)
+    tol = dict(rtol=1e-4, atol=1e-5) if precision == "float32" else dict(rtol=3e-2, atol=3e-2)
     eager = RBFDQN(config, TargetReach(), seed=0)
     compiled = RBFDQN(dataclasses.replace(config, compile=True), TargetReach(), seed=0)
     compiled.online.load_state_dict(eager.online.state_dict())
@@ -174,9 +177,12 @@ def test_compiled_losses_and_greedy_equal_eager(variant):
         agent.target.eval()
     loss, priorities = eager.losses(obs, actions, rewards, next_obs, discounts)
     loss_c, priorities_c = compiled._losses(obs, actions, rewards, next_obs, discounts)
-    torch.testing.assert_close(loss_c, loss, rtol=1e-4, atol=1e-5)
-    torch.testing.assert_close(priorities_c, priorities, rtol=1e-4, atol=1e-5)
+    torch.testing.assert_close(loss_c, loss, **tol)
+    torch.testing.assert_close(priorities_c, priorities, **tol)
+    before = torch.backends.mkldnn.matmul.fp32_precision
     probe = np.random.default_rng(1).uniform(-1, 1, size=(16, 2)).astype(np.float32)
-    np.testing.assert_allclose(compiled.predict(probe)[0], eager.predict(probe)[0], rtol=1e-4, atol=1e-5)
+    if precision == "float32":  # (bf16 rounding may flip near-ties of the argmax)
+        np.testing.assert_allclose(compiled.predict(probe)[0], eager.predict(probe)[0], **tol)
+    assert torch.backends.mkldnn.matmul.fp32_precision == before
     compiled.learn(60, progress_bar=False)
     assert compiled.num_updates > 0 and np.isfinite(compiled.evaluate(2)).all()
