@@ -283,6 +283,7 @@ class Config:
         """Rebuild a Config; unknown keys are an error naming them.
 
         Configs saved before `variant` and `scale` were fields kept them in `extra`; they move back.
+        Configs saved before `matmul_precision` existed ran in float32, and load so.
         """
         data = dict(data)
         extra = dict(data.get("extra") or {})
@@ -296,6 +297,7 @@ class Config:
             raise ConfigError(f"unknown Config fields {unknown}; accepted fields: {sorted(known)}")
         data.setdefault("scale", CUSTOM)  # an old config without these names; the variant is
         data.setdefault("variant", "")  # named from its switches
+        data.setdefault("matmul_precision", "float32")  # (the default became "auto" later)
         return cls(**data)
 
     def __str__(self) -> str:

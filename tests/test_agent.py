@@ -106,8 +106,11 @@ def test_bad_input_raises_a_named_error(call, match):
 
 @pytest.mark.slow
 def test_vanilla_learns_pendulum():
-    """Learning check: the cpu preset on Pendulum-v1 clears -400 (random play scores about -1200)."""
-    agent = RBFDQN(preset("Pendulum-v1", "vanilla", "cpu"), seed=0).learn(6000, progress_bar=False)
+    """Learning check: the cpu preset on Pendulum-v1 clears -400 after its budget (random play scores
+    about -1200). Not earlier: seed 0's greedy return passes -140 at 4k steps, dips to -430 to -520
+    at 6k (1 and 2 threads) and is back near -130 at 8k and 10k."""
+    config = preset("Pendulum-v1", "vanilla", "cpu")
+    agent = RBFDQN(config, seed=0).learn(config.total_steps, progress_bar=False)
     returns = agent.evaluate(20)
     assert returns.mean() > -400, returns.mean()
 

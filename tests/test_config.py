@@ -243,6 +243,18 @@ def test_from_dict_migrates_an_old_dict_with_variant_and_scale_in_extra():
     assert old["extra"]["variant"] == "rainbow"  # the caller's dict is not changed
 
 
+def test_from_dict_loads_a_config_from_before_matmul_precision_as_float32():
+    """Runs and checkpoints made before the field existed computed in float32; a config that
+    names its precision keeps it, and a new Config defaults to 'auto'."""
+    config = preset("Pendulum-v1", "vanilla", "cpu")
+    assert config.matmul_precision == "auto"
+    old = config.to_dict()
+    del old["matmul_precision"], old["compile"]
+    migrated = Config.from_dict(old)
+    assert migrated.matmul_precision == "float32" and migrated.compile is False
+    assert Config.from_dict(config.to_dict()).matmul_precision == "auto"
+
+
 def test_from_dict_of_a_dict_without_variant_or_scale():
     old = preset("Pendulum-v1", "dist_double", "quick").to_dict()
     del old["variant"], old["scale"]
