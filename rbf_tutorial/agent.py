@@ -130,9 +130,12 @@ class Agent:
     @property
     def epsilon(self) -> float:
         """The exploration rate at the current step (0 with Gaussian exploration)."""
-        if self.config.exploration != "epsilon":
+        config = self.config
+        if config.exploration != "epsilon":
             return 0.0
-        return epsilon_at(self.num_timesteps, self.config.steps_per_episode, self.config.epsilon_exponent)
+        if config.epsilon_count == "episodes":  # the authors' code: 1 / episode ** (1 / exponent)
+            return epsilon_at(self.num_episodes, 1, config.epsilon_exponent)
+        return epsilon_at(self.num_timesteps, config.steps_per_episode, config.epsilon_exponent)
 
     def act(self, obs: np.ndarray, explore: bool = True) -> np.ndarray:
         """One action [A] for one observation [obs_dim].
@@ -189,6 +192,17 @@ class Agent:
         self.num_timesteps += 1
         if terminated or truncated:
             self.num_episodes += 1
+
+    def updates_due(self, episode_ended: bool) -> int:
+        """How many updates the schedule asks for after the step just observed: updates_per_step
+        after every step ('step'), or updates_per_episode after an episode's last step ('episode');
+        0 until the buffer is ready."""
+        config = self.config
+        if not self.ready_to_update:
+            return 0
+        if config.update_schedule == "episode":
+            return config.updates_per_episode if episode_ended else 0
+        return config.updates_per_step
 
     @property
     def ready_to_update(self) -> bool:

@@ -20,6 +20,8 @@ DUELING_OPERATORS = ("max", "mean", "base_offset")
 TD_LOSSES = ("mse", "huber")
 QUANTILE_REDUCTIONS = ("sum", "mean")
 EXPLORATIONS = ("epsilon", "gaussian")
+EPSILON_COUNTS = ("steps", "episodes")
+UPDATE_SCHEDULES = ("step", "episode")
 BOOLEAN_FIELDS = (
     *("double", "dueling", "per", "distributional", "noisy"),
     *("fused_adam", "fast_dropout", "compile"),
@@ -69,7 +71,12 @@ class Config:
     learning_starts: int = 256
     """Updates begin once the buffer holds this many transitions (at least one batch)."""
     updates_per_step: int = 1
-    """Gradient updates per environment step."""
+    """Gradient updates per environment step (update_schedule 'step')."""
+    update_schedule: str = "step"
+    """'step': updates_per_step updates after every environment step (the paper's Algorithm 1);
+    'episode': none during an episode, updates_per_episode after it ends (the authors' code)."""
+    updates_per_episode: int = 1000
+    """Gradient updates after each episode, with update_schedule 'episode'."""
     reward_clip: float = 20.0
     """Rewards are clipped to +-reward_clip when sampled for an update; the buffer keeps raw ones."""
     td_loss: str = "mse"
@@ -83,6 +90,9 @@ class Config:
     'gaussian': greedy action plus N(0, gaussian_sigma) noise, clipped to the bounds."""
     epsilon_exponent: float = 2.75
     """Exponent of the epsilon schedule."""
+    epsilon_count: str = "steps"
+    """What the epsilon schedule counts: 'steps' (eps from step / steps_per_episode, DESIGN.md §4)
+    or 'episodes' (eps = min(1, episodes ** (-1 / epsilon_exponent)), the authors' code)."""
     steps_per_episode: int = 200
     """Steps of a typical episode: scales the epsilon schedule and the evaluation period."""
     gaussian_sigma: float = 0.25
@@ -188,6 +198,7 @@ class Config:
             "batch_size",
             "buffer_size",
             "updates_per_step",
+            "updates_per_episode",
             "steps_per_episode",
             "n_quantiles",
             "n_step",
@@ -236,6 +247,8 @@ class Config:
             f"one of {QUANTILE_REDUCTIONS}",
         )
         need(self.exploration in EXPLORATIONS, "exploration", f"one of {EXPLORATIONS}")
+        need(self.update_schedule in UPDATE_SCHEDULES, "update_schedule", f"one of {UPDATE_SCHEDULES}")
+        need(self.epsilon_count in EPSILON_COUNTS, "epsilon_count", f"one of {EPSILON_COUNTS}")
         need(self.batch_size <= self.buffer_size, "batch_size", f"at most buffer_size={self.buffer_size}")
         need(isinstance(self.task, str) and self.task != "", "task", "a Gymnasium environment id")
         need(

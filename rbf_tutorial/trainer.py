@@ -1,8 +1,9 @@
 """The training loop of RBF-DQN (DESIGN.md §4), with its bookkeeping kept apart.
 
 `train(agent, total_timesteps)` is the step-based loop: act, step the environment, observe, then
-`updates_per_step` gradient updates once a batch is stored; a greedy evaluation every
-`eval_every` steps. The lines between `# ALGO LOGIC` and `# END ALGO LOGIC` are RBF-DQN; the rest
+the gradient updates the schedule asks for once a batch is stored (`updates_per_step` after every
+step, or `updates_per_episode` after each episode: `Config.update_schedule`); a greedy evaluation
+every `eval_every` steps. The lines between `# ALGO LOGIC` and `# END ALGO LOGIC` are RBF-DQN; the rest
 (`_Bookkeeping`: the clock, CSV logs, TensorBoard, the progress bar, checkpoints, NaN checks) only
 records what happens, and can be read later or not at all.
 """
@@ -80,9 +81,8 @@ def train(
             next_obs, reward, terminated, truncated, _ = env.step(action)
             agent.observe(obs, action, reward, next_obs, terminated, truncated)
             obs = next_obs
-            if agent.ready_to_update:
-                for _ in range(config.updates_per_step):
-                    books.add_loss(agent.update())  # sample, target, loss, Adam step, Polyak
+            for _ in range(agent.updates_due(terminated or truncated)):  # per step, or per episode
+                books.add_loss(agent.update())  # sample, target, loss, Adam step, Polyak
             # END ALGO LOGIC
             books.step(float(reward))
             step = agent.num_timesteps

@@ -306,3 +306,38 @@ def test_resume_of_a_copied_run_reads_its_own_directory(tmp_path):
         120, run_dir=tmp_path / "b", progress_bar=False, resume=True, final_episodes=1
     )
     assert agent.num_timesteps == 120 and (tmp_path / "b" / "final_evaluation.json").is_file()
+
+
+def test_update_schedule_per_episode_updates_only_after_episodes():
+    """update_schedule='episode': no update during an episode, updates_per_episode after each one
+    (TargetReach: 20-step episodes), once the buffer is ready."""
+    config = toy_config("vanilla", update_schedule="episode", updates_per_episode=7, learning_starts=32)
+    seen = []
+    for steps in (30, 39, 40, 100):
+        agent = RBFDQN(config, TargetReach(), seed=0).learn(steps, progress_bar=False)
+        seen.append((agent.num_timesteps, agent.num_episodes, agent.num_updates))
+    # the buffer holds 32 transitions after step 32: the first episode end after that is step 40
+    assert seen == [(30, 1, 0), (39, 1, 0), (40, 2, 7), (100, 5, 28)]
+    assert agent.updates_due(False) == 0 and agent.updates_due(True) == 7
+    step_schedule = RBFDQN(toy_config("vanilla", updates_per_step=3), TargetReach(), seed=0)
+    assert step_schedule.updates_due(True) == 0  # not ready yet
+    step_schedule.learn(40, progress_bar=False)
+    assert step_schedule.updates_due(False) == step_schedule.updates_due(True) == 3
+
+
+def test_epsilon_counts_steps_or_episodes():
+    # steps_per_episode 5 against TargetReach's 20-step episodes: the two counts part ways
+    agent = RBFDQN(
+        toy_config("vanilla", epsilon_count="episodes", steps_per_episode=5), TargetReach(), seed=0
+    )
+    assert agent.epsilon == 1.0
+    agent.learn(60, progress_bar=False)  # three 20-step episodes
+    assert agent.num_episodes == 3 and agent.epsilon == pytest.approx(3 ** (-1 / 2.75))
+    by_steps = RBFDQN(toy_config("vanilla", steps_per_episode=5), TargetReach(), seed=0)
+    by_steps.learn(60, progress_bar=False)
+    assert by_steps.epsilon == pytest.approx((60 / 5) ** (-1 / 2.75))
+    assert by_steps.epsilon < agent.epsilon
+    with pytest.raises(ConfigError, match="epsilon_count"):
+        toy_config(epsilon_count="minutes")
+    with pytest.raises(ConfigError, match="update_schedule"):
+        toy_config(update_schedule="hourly")
