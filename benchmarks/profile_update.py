@@ -45,7 +45,13 @@ def profiled(call, repeats: int) -> tuple[list, float, int]:
 
 KINDS = {
     "matrix products": ("aten::addmm", "aten::mm", "aten::bmm", "aten::baddbmm"),
-    "optimizer and Polyak": ("Adam", "aten::_fused_adam_", "aten::lerp_", "aten::_foreach_lerp_"),
+    "optimizer and Polyak": (
+        "Optimizer.step#Adam.step",
+        "Optimizer.zero_grad#Adam.zero_grad",
+        "aten::_fused_adam_",
+        "aten::lerp_",
+        "aten::_foreach_lerp_",
+    ),
     "copies and conversions": ("aten::copy_", "aten::_to_copy", "aten::to", "aten::clone", "aten::cat"),
     "random draws (dropout)": ("aten::uniform_", "aten::bernoulli_", "aten::normal_"),
 }
@@ -53,7 +59,7 @@ KINDS = {
 
 def kind_of(operator: str) -> str:
     for kind, names in KINDS.items():
-        if any(operator == name or (name == "Adam" and "Adam" in operator) for name in names):
+        if operator in names:
             return kind
     return "other operators (elementwise, reductions)"
 

@@ -23,8 +23,14 @@ EXPLORATIONS = ("epsilon", "gaussian")
 EPSILON_COUNTS = ("steps", "episodes")
 UPDATE_SCHEDULES = ("step", "episode")
 BOOLEAN_FIELDS = (
-    *("double", "dueling", "per", "distributional", "noisy"),
-    *("fused_adam", "fast_dropout", "compile"),
+    "double",
+    "dueling",
+    "per",
+    "distributional",
+    "noisy",
+    "fused_adam",
+    "fast_dropout",
+    "compile",
 )
 MATMUL_PRECISIONS = ("auto", "float32", "bf16")
 

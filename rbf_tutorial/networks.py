@@ -3,6 +3,7 @@ with the dueling and noisy options, combined into one RBF Q-network."""
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -16,6 +17,7 @@ from .config import Config
 from .rbf import greedy_action, rbf_q
 
 
+@functools.cache
 def cpu_has_bf16_units() -> bool:
     """True when this CPU multiplies bfloat16 matrices in hardware (AVX-512 BF16 or AMX)."""
     return bool(torch.cpu._is_avx512_bf16_supported() or torch.cpu._is_amx_tile_supported())
