@@ -29,6 +29,7 @@ _point_mediapy_at_ffmpeg()
 
 from .agent import Agent
 from .config import SCALES, Config
+from .diagnostics import Diagnostics
 from .envs import TASKS, make_env
 from .errors import (
     CheckpointError,
@@ -55,6 +56,7 @@ __all__ = [
     "ClusterError",
     "Config",
     "ConfigError",
+    "Diagnostics",
     "RBFTutorialError",
     "RenderError",
     "ReplayBufferError",

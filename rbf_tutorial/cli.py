@@ -15,6 +15,7 @@ import traceback
 from pathlib import Path
 
 from .config import SCALES
+from .diagnostics import Diagnostics
 from .envs import TASKS
 from .errors import ConfigError, RBFTutorialError
 from .rbfdqn import RBFDQN
@@ -102,6 +103,12 @@ def _parser() -> argparse.ArgumentParser:
         help="override a Config field (a JSON value, e.g. compile=true, lr=1e-4); repeatable; the run "
         "directory's name then carries it, as a sweep's trials do",
     )
+    train.add_argument(
+        "--diagnostics",
+        action="store_true",
+        help="after every evaluation, measure Q against Monte-Carlo returns, centroid spread, gradient "
+        "norms and terminal share into diagnostics.csv (rbf_tutorial/diagnostics.py)",
+    )
     train.add_argument("--no-video", action="store_true", help="skip the rollout video")
     train.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -156,6 +163,21 @@ def _parser() -> argparse.ArgumentParser:
     )
     sweep.add_argument("--final-episodes", type=_positive_int, default=None, help="final evaluation episodes")
     sweep.add_argument("--video", action="store_true", help="render each run's rollout video")
+    sweep.add_argument(
+        "--diagnostics",
+        action="store_true",
+        help="each trial writes diagnostics.csv (see train --diagnostics)",
+    )
+    sweep.add_argument(
+        "--rungs",
+        nargs="+",
+        type=_positive_int,
+        default=None,
+        help="successive halving: the steps at which the best --keep fraction of candidates go on",
+    )
+    sweep.add_argument(
+        "--keep", type=float, default=None, help="the fraction promoted at each rung (default 1/3)"
+    )
     sweep.add_argument("--threshold", type=float, default=None, help="the report's return threshold")
     sweep.add_argument("--compare", nargs=2, default=None, metavar=("A", "B"), help="the report's P(A > B)")
 
@@ -210,6 +232,7 @@ def cmd_train(args) -> int:
     agent = RBFDQN(config, seed=args.seed, device=args.device)
     agent.learn(
         steps,
+        callback=Diagnostics(run.root / "diagnostics.csv") if args.diagnostics else None,
         run_dir=run.root,
         progress_bar=not args.quiet,
         resume=args.resume,
@@ -273,6 +296,8 @@ def cmd_sweep(args) -> int:
         "final_episodes": args.final_episodes,
         "threshold": args.threshold,
         "compare": args.compare,
+        "rungs": args.rungs,
+        "keep": args.keep,
     }
     if args.file:
         if any(flags.values()) or args.set:
@@ -280,10 +305,9 @@ def cmd_sweep(args) -> int:
                 "give the grid either as a sweep file or as --tasks/--variants/--seeds/--set, not both"
             )
         sweep = Sweep.from_file(args.file)
-        if any(v is not None for v in options.values()) or args.video:
-            changes = {k: v for k, v in options.items() if v is not None} | (
-                {"video": True} if args.video else {}
-            )
+        switches = {k: True for k in ("video", "diagnostics") if getattr(args, k)}
+        if any(v is not None for v in options.values()) or switches:
+            changes = {k: v for k, v in options.items() if v is not None} | switches
             sweep = Sweep.from_dict(sweep.to_dict() | changes)
     else:
         missing = [f"--{k}" for k, v in flags.items() if not v]
@@ -293,6 +317,7 @@ def cmd_sweep(args) -> int:
             **flags,
             overrides=parse_overrides(args.set),
             video=args.video,
+            diagnostics=args.diagnostics,
             **{k: v for k, v in options.items() if v is not None},
         )
     trials = sweep.trials()
@@ -308,11 +333,10 @@ def cmd_sweep(args) -> int:
         num_cpus=args.num_cpus,
         command=main_command(),
     )
-    counts = {
-        status: sum(r["status"] == status for r in rows) for status in ("finished", "errored", "unfinished")
-    }
+    statuses = ("finished", "stopped", "errored", "unfinished")
+    counts = {status: sum(r["status"] == status for r in rows) for status in statuses}
     print(
-        ", ".join(f"{n} {status}" for status, n in counts.items())
+        ", ".join(f"{n} {status}" for status, n in counts.items() if n or status != "stopped")
         + f"; table: {Path(args.out) / 'trials.csv'}"
     )
     for row in rows:

@@ -6,12 +6,22 @@
     python -m rbf_tutorial sweep ... --resume              # after a kill: finish the grid
     python -m rbf_tutorial sweep ... --address HOST:6379   # the same grid on a Ray cluster
 
+A grid is every task x variant x combination of `overrides` (--set KEY=V1,V2) x `points` (a list
+of override sets, each one candidate: `[[points]]` tables in a sweep file) x seed. With `rungs`,
+the sweep is a successive-halving search (Jamieson and Talwalkar 2016; Li et al. 2018): every
+candidate trains to the first rung, the best `keep` fraction of each task and variant (scored by
+the mean return of their evaluations in the second half of the steps so far, averaged over seeds)
+go on to the next rung, and so on to `steps`. Trials are paused at a rung with a checkpoint
+(`trainer.train(pause_at=...)`), so a promoted trial is the same run as one never paused.
+
 Every trial is a normal training run (`RBFDQN.learn` with a run directory) under SWEEP/runs/; Ray
 Tune only places trials on CPUs (one CPU and one torch thread per trial by default, so a 2-core
 machine runs two side by side) and reports which ones failed. The sweep folder:
 
     sweep.json     the grid, the command, package versions (a resumed sweep must have the same grid)
-    trials.csv     one row per trial: its run directory, status (finished, errored, unfinished), error
+    trials.csv     one row per trial: its run directory, status (finished, errored, unfinished, or
+                   stopped at a rung by successive halving), error
+    halving.csv    with rungs: each candidate's score at each rung it reached, and where it stopped
     runs/NAME/     the run directories (run_dir.py lists their files)
     tune/          Ray Tune's own records of each invocation
 
@@ -40,10 +50,12 @@ from pathlib import Path
 from typing import Any
 
 from .config import SCALES, Config
+from .diagnostics import Diagnostics
 from .errors import ClusterError, ConfigError, RBFTutorialError, RunDirectoryError
 from .presets import preset
 from .rbfdqn import RBFDQN
 from .run_dir import RunDirectory, read_json, write_csv, write_json
+from .trainer import train
 from .variants import SWITCHES
 
 SWEEP_FORMAT = 1
@@ -55,6 +67,7 @@ TRIAL_FIELDS = [
     "seed",
     "overrides",
     "status",
+    "stopped_at",
     "final_mean_return",
     "error",
 ]
@@ -80,6 +93,15 @@ class Sweep:
     """For the report: the return whose first crossing is timed (steps and seconds)."""
     compare: list[str] | None = None
     """For the report: two variants [A, B]; the report gives P(A > B) per task."""
+    points: list[dict] = field(default_factory=list)
+    """Override sets, each one candidate (crossed with `overrides`); [] is one empty set."""
+    rungs: list[int] = field(default_factory=list)
+    """Successive halving: the steps at which candidates are compared and the worse ones stopped
+    (ascending, each below every trial's run length); [] runs every trial to the end."""
+    keep: float = 1 / 3
+    """The fraction of each task and variant's candidates promoted at a rung (at least one)."""
+    diagnostics: bool = False
+    """Measure `diagnostics.Diagnostics` after every evaluation of every trial (diagnostics.csv)."""
 
     def __post_init__(self) -> None:
         self.tasks, self.variants = list(self.tasks), list(self.variants)
@@ -87,6 +109,8 @@ class Sweep:
         self.overrides = {
             k: list(v) if isinstance(v, (list, tuple)) else [v] for k, v in self.overrides.items()
         }
+        self.points = [dict(p) if isinstance(p, dict) else p for p in self.points]
+        self.rungs = list(self.rungs)
         self.validate()
 
     def validate(self) -> None:
@@ -109,8 +133,25 @@ class Sweep:
             raise ConfigError(
                 f"compare must name two of the sweep's variants {self.variants}, got {self.compare}"
             )
+        if any(not isinstance(p, dict) for p in self.points):
+            raise ConfigError(f"points must be a list of {{field: value}} tables, got {self.points!r}")
+        for point in self.points:
+            both = sorted(set(point) & set(self.overrides))
+            if both:
+                raise ConfigError(f"{both} set both in overrides and in the point {point}: set each in one")
+        if self.rungs:
+            if any(not isinstance(r, int) or isinstance(r, bool) or r <= 0 for r in self.rungs):
+                raise ConfigError(f"rungs must be positive step counts, got {self.rungs}")
+            if self.rungs != sorted(set(self.rungs)):
+                raise ConfigError(f"rungs must ascend without repeats, got {self.rungs}")
+            if not (isinstance(self.keep, (int, float)) and 0 < self.keep < 1):
+                raise ConfigError(f"keep must be a fraction between 0 and 1 (exclusive), got {self.keep!r}")
         known = {f.name for f in dataclasses.fields(Config)} - {"task", "variant", "scale", "extra"}
-        for key, values in self.overrides.items():
+        point_values: dict[str, list] = {}
+        for point in self.points:
+            for key, value in point.items():
+                point_values.setdefault(key, []).append(value)
+        for key, values in [*self.overrides.items(), *point_values.items()]:
             if key in SWITCHES and key != "n_step":
                 raise ConfigError(
                     f"--set {key}: components are chosen by the variants (e.g. 'dist_double'), not --set"
@@ -126,13 +167,19 @@ class Sweep:
         if repeated:
             raise ConfigError(f"the grid repeats trials (a value given twice?): {repeated}")
         for trial in self.trials():
-            trial.config()
+            length = trial.config().total_steps
+            if self.rungs and self.rungs[-1] >= length:
+                raise ConfigError(
+                    f"rung {self.rungs[-1]} is not below the run length {length} of {trial.name}: "
+                    "rungs are steps where a run can still be stopped"
+                )
 
     def trials(self) -> list[Trial]:
         keys = sorted(self.overrides)
-        combos = list(itertools.product(*(self.overrides[k] for k in keys)))
+        combos = [dict(zip(keys, c)) for c in itertools.product(*(self.overrides[k] for k in keys))]
+        combos = [combo | point for point in (self.points or [{}]) for combo in combos]
         return [
-            Trial(task, variant, self.scale, seed, dict(zip(keys, combo)), self.steps)
+            Trial(task, variant, self.scale, seed, combo, self.steps)
             for task, variant, combo, seed in itertools.product(self.tasks, self.variants, combos, self.seeds)
         ]
 
@@ -185,10 +232,15 @@ class Trial:
     steps: int | None = None
 
     @property
-    def name(self) -> str:
+    def candidate(self) -> str:
+        """The name of its configuration: task, variant, scale and overrides (the seed apart)."""
         parts = [self.task, self.variant, self.scale]
         parts += [f"{k}={_short(v)}" for k, v in sorted(self.overrides.items())]
-        return "_".join(parts + [f"seed{self.seed}"])
+        return "_".join(parts)
+
+    @property
+    def name(self) -> str:
+        return f"{self.candidate}_seed{self.seed}"
 
     def config(self) -> Config:
         config = preset(self.task, self.variant, self.scale)
@@ -310,12 +362,27 @@ def _run_trial(tune_config: dict) -> None:
         def report(agent, row):
             tune.report({k: row[k] for k in ("step", "mean_return", "train_seconds")})
 
+        callback = report
+        if params.get("diagnostics"):
+            callback = Diagnostics(run.root / "diagnostics.csv", then=report)
+
         (run.root / "error.txt").unlink(missing_ok=True)  # from an earlier attempt
         try:
             agent = RBFDQN(trial.config(), seed=trial.seed, device=params["device"])
+            if params.get("pause_at") is not None:  # to a rung of successive halving, no final files
+                train(
+                    agent,
+                    agent.config.total_steps,
+                    callback=report,
+                    run_dir=run,
+                    progress_bar=False,
+                    resume=True,
+                    pause_at=params["pause_at"],
+                )
+                return
             agent.learn(
                 agent.config.total_steps,
-                callback=report,
+                callback=callback,
                 run_dir=run.root,
                 progress_bar=False,
                 resume=True,
@@ -390,7 +457,7 @@ def run_sweep(
             f"{folder} already holds a sweep (sweep.json); finish it with --resume or use another --out"
         )
     grid = sweep.to_dict()
-    if record is not None and record.get("grid") != grid:
+    if record is not None and _same_grid(record.get("grid"), grid) is False:
         raise RunDirectoryError(
             f"{folder} holds a sweep of another grid ({record.get('grid')}); resume it with its own "
             "grid, or run this grid in another folder"
@@ -409,17 +476,119 @@ def run_sweep(
     trials = sweep.trials()
     # the table first, so that the report of a killed sweep still knows each run's overrides
     write_csv(folder / "trials.csv", TRIAL_FIELDS, [_trial_row(folder, t, None) for t in trials])
-    runs = folder / "runs"
-    pending = [t for t in trials if not RunDirectory(runs / t.name).final_evaluation_json.is_file()]
     errors: dict[str, str] = {}
-    if pending:
-        errors = _fit(sweep, folder, pending, cpus_per_trial, address, num_cpus, device)
-    rows = [_trial_row(folder, t, errors.get(t.name)) for t in trials]
+    stopped: dict[str, int] = {}  # trial name -> the rung it was stopped at
+    alive = trials
+    for rung in [*sweep.rungs, None]:  # None: the end of the runs
+        pending = [t for t in alive if not _reached(folder, t, rung)]
+        if pending:
+            errors |= _fit(sweep, folder, pending, cpus_per_trial, address, num_cpus, device, rung)
+        if rung is None:
+            break
+        alive = _promote(sweep, folder, alive, rung, errors)
+        stopped |= {t.name: rung for t in trials if t.name not in stopped and t not in alive}
+        _write_trials(folder, trials, errors, stopped)
+    return _write_trials(folder, trials, errors, stopped)
+
+
+def _write_trials(folder: Path, trials: list[Trial], errors: dict, stopped: dict) -> list[dict]:
+    rows = [_trial_row(folder, t, errors.get(t.name), stopped.get(t.name)) for t in trials]
     write_csv(folder / "trials.csv", TRIAL_FIELDS, rows)
     return rows
 
 
-def _fit(sweep, folder, pending, cpus_per_trial, address, num_cpus, device) -> dict[str, str]:
+def _same_grid(saved: dict | None, grid: dict) -> bool:
+    """Whether a sweep.json's grid is this grid (fields added since it was written at defaults)."""
+    if saved is None:
+        return False
+    try:
+        return Sweep.from_dict(saved).to_dict() == grid
+    except ConfigError:
+        return False
+
+
+def _reached(folder: Path, trial: Trial, rung: int | None) -> bool:
+    """Whether the trial's run has finished, or (rung given) has been evaluated at the rung."""
+    run = RunDirectory(folder / "runs" / trial.name)
+    if run.final_evaluation_json.is_file():
+        return True
+    if rung is None:
+        return False
+    from .run_dir import read_csv
+
+    return any(row["step"] >= rung for row in read_csv(run.root / "evaluations.csv"))
+
+
+def rung_score(evaluations: list[dict], rung: int) -> float:
+    """A run's score at a rung: the mean return of its evaluations in the second half of the steps
+    up to the rung (rung / 2 < step <= rung); nan without any. Late evaluations count, early luck
+    and a collapse before the rung both show."""
+    returns = [row["mean_return"] for row in evaluations if rung / 2 < row["step"] <= rung]
+    return float(sum(returns) / len(returns)) if returns else float("nan")
+
+
+def _promote(sweep: Sweep, folder: Path, alive: list[Trial], rung: int, errors: dict) -> list[Trial]:
+    """The trials of the candidates that go on from a rung, the best sweep.keep fraction of each
+    task and variant by the mean of their seeds' rung scores (a candidate with an errored or
+    unscored seed ranks last); records the rung in halving.csv."""
+    import math
+
+    from .run_dir import read_csv
+
+    by_candidate: dict[str, list[Trial]] = {}
+    for trial in alive:
+        by_candidate.setdefault(trial.candidate, []).append(trial)
+    scores = {}
+    for name, group in by_candidate.items():
+        values = [rung_score(read_csv(folder / "runs" / t.name / "evaluations.csv"), rung) for t in group]
+        bad = any(t.name in errors for t in group) or any(math.isnan(v) for v in values)
+        scores[name] = float("-inf") if bad else sum(values) / len(values)
+    kept = set()
+    for task, variant in itertools.product(sweep.tasks, sweep.variants):
+        names = [n for n, g in by_candidate.items() if (g[0].task, g[0].variant) == (task, variant)]
+        names.sort(key=lambda n: -scores[n])
+        kept |= set(names[: max(1, math.ceil(len(names) * sweep.keep - 1e-9))])
+    path = folder / "halving.csv"
+    table = {row["candidate"]: row for row in _read_rows(path)}
+    for name, group in by_candidate.items():
+        row = table.setdefault(
+            name,
+            {
+                "candidate": name,
+                "task": group[0].task,
+                "variant": group[0].variant,
+                "overrides": json.dumps(group[0].overrides, sort_keys=True),
+                "seeds": len(group),
+            },
+        )
+        row[f"score_at_{rung}"] = round(scores[name], 3) if math.isfinite(scores[name]) else ""
+        row["stopped_at"] = "" if name in kept else rung
+    columns = ["candidate", "task", "variant", "overrides", "seeds"]
+    columns += [f"score_at_{r}" for r in sweep.rungs] + ["stopped_at"]
+    ordered = sorted(
+        table.values(), key=lambda r: [-_as_float(r.get(f"score_at_{x}")) for x in reversed(sweep.rungs)]
+    )
+    write_csv(path, columns, [{c: row.get(c, "") for c in columns} for row in ordered])
+    return [t for t in alive if t.candidate in kept]
+
+
+def _read_rows(path: Path) -> list[dict]:
+    import csv
+
+    if not path.is_file():
+        return []
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def _as_float(value) -> float:
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return float("-inf")
+
+
+def _fit(sweep, folder, pending, cpus_per_trial, address, num_cpus, device, pause_at=None) -> dict[str, str]:
     os.environ.setdefault("TUNE_DISABLE_AUTO_CALLBACK_LOGGERS", "1")  # no result files per trial
     os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")  # with verbose=0: no progress tables
     started_ray = _init_ray(address, num_cpus)
@@ -436,6 +605,8 @@ def _fit(sweep, folder, pending, cpus_per_trial, address, num_cpus, device) -> d
             "device": device,
             "final_episodes": sweep.final_episodes,
             "video": sweep.video,
+            "pause_at": pause_at,
+            "diagnostics": sweep.diagnostics,
         }
         for t in pending
     ]
@@ -477,9 +648,11 @@ def _error_line(error: BaseException) -> str:
     return f"{type(cause).__name__}: {text[-1] if text else ''}"[:500]
 
 
-def _trial_row(folder: Path, trial: Trial, error: str | None) -> dict:
+def _trial_row(folder: Path, trial: Trial, error: str | None, stopped_at: int | None = None) -> dict:
     final = read_json(RunDirectory(folder / "runs" / trial.name).final_evaluation_json)
-    status = "finished" if final is not None else "errored" if error else "unfinished"
+    status = (
+        "finished" if final is not None else "errored" if error else "stopped" if stopped_at else "unfinished"
+    )
     return {
         "name": trial.name,
         "task": trial.task,
@@ -488,6 +661,7 @@ def _trial_row(folder: Path, trial: Trial, error: str | None) -> dict:
         "seed": trial.seed,
         "overrides": json.dumps(trial.overrides, sort_keys=True),
         "status": status,
+        "stopped_at": stopped_at or "",
         "final_mean_return": round(final["final_mean_return"], 3) if final else "",
         "error": error or "",
     }

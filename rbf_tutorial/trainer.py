@@ -48,6 +48,7 @@ def train(
     progress_bar: bool = True,
     resume: bool = False,
     resume_buffer: bool = True,
+    pause_at: int | None = None,
 ) -> Clock:
     """Train `agent` on agent.env until agent.num_timesteps reaches total_timesteps.
 
@@ -56,10 +57,18 @@ def train(
     run_dir: where the config, logs and checkpoints go (None: nothing is written).
     resume: continue the run in run_dir from checkpoints/last.pt (with its replay buffer unless
     resume_buffer=False); with no checkpoint there yet, the run starts from scratch.
+    pause_at: stop early, at the first episode start at or after this step, with a checkpoint
+    there, so that resuming the run later continues it exactly as if it had not stopped (a sweep's
+    successive halving pauses its trials at each rung this way). Schedules still run over
+    total_timesteps.
     Returns the run's Clock.
     """
     if not isinstance(total_timesteps, int) or isinstance(total_timesteps, bool) or total_timesteps <= 0:
         raise ConfigError(f"total_timesteps must be a positive integer, got {total_timesteps!r}")
+    if pause_at is not None and (
+        not isinstance(pause_at, int) or isinstance(pause_at, bool) or pause_at <= 0
+    ):
+        raise ConfigError(f"pause_at must be a positive integer or None, got {pause_at!r}")
     config, env = agent.config, agent.env
     run = run_dir if isinstance(run_dir, RunDirectory) or run_dir is None else RunDirectory(run_dir)
     clock = Clock()
@@ -74,6 +83,8 @@ def train(
     stop = False
     try:
         while agent.num_timesteps < total_timesteps and not stop:
+            if obs is None and pause_at is not None and agent.num_timesteps >= pause_at:
+                break  # paused between episodes: finish() checkpoints here
             # ALGO LOGIC: one environment step, then the gradient updates
             if obs is None:
                 obs, _ = env.reset(seed=agent.begin_episode())

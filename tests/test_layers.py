@@ -35,6 +35,7 @@ LAYERS = [
     {"presets"},  # config, variants and errors only
     {"agent"},
     {"run_dir"},
+    {"diagnostics"},  # measurements of an agent during training, written as a CSV
     {"trainer"},
     {"rbfdqn"},
     {"sweep", "report"},  # runs of a grid and their tables: above training, below the command line

@@ -3,6 +3,7 @@ and every bad grid refused before anything runs."""
 
 import csv
 import json
+import math
 import os
 import signal
 import socket
@@ -297,3 +298,79 @@ def test_overrides_and_sweep_files(tmp_path):
     assert sweep.trials()[0].name == "Pendulum-v1_vanilla_quick_lr=0.0001_seed0"
     shipped = Sweep.from_file(Path(__file__).parents[1] / "data" / "sweeps" / "pendulum_cpu.toml")
     assert len(shipped.trials()) == 10
+
+
+# ---------------------------------------------------------------------- points and successive halving
+def test_points_are_candidates_crossed_with_the_overrides():
+    sweep = Sweep(
+        **dict(GRID, variants=["vanilla"], seeds=[0]),
+        overrides={"tau": [0.01]},
+        points=[{}, {"lr": 1e-3}, {"lr": 1e-4, "beta": 2.0}],
+    )
+    assert [t.overrides for t in sweep.trials()] == [
+        {"tau": 0.01},
+        {"tau": 0.01, "lr": 1e-3},
+        {"tau": 0.01, "lr": 1e-4, "beta": 2.0},
+    ]
+    assert sweep.trials()[2].candidate == "Pendulum-v1_vanilla_quick_beta=2.0_lr=0.0001_tau=0.01"
+    assert sweep.trials()[2].name == sweep.trials()[2].candidate + "_seed0"
+
+
+@pytest.mark.parametrize(
+    "changes,match",
+    [
+        (dict(points=[{"lr": 1e-3}], overrides={"lr": [1e-4]}), "set both"),
+        (dict(points=[{"lrr": 1e-3}]), "no field 'lrr'"),
+        (dict(points=[{"double": True}]), "chosen by the variants"),
+        (dict(points=["lr=1"]), "points must be a list"),
+        (dict(rungs=[300, 200]), "ascend"),
+        (dict(rungs=[0]), "positive step counts"),
+        (dict(rungs=[400]), "not below the run length 400"),
+        (dict(rungs=[200], keep=1.0), "keep must be a fraction"),
+    ],
+)
+def test_bad_points_and_rungs_are_refused(changes, match):
+    with pytest.raises(ConfigError, match=match):
+        Sweep(**GRID, **changes)
+
+
+def test_rung_score_is_the_mean_over_the_second_half():
+    from rbf_tutorial.sweep import rung_score
+
+    rows = [{"step": s, "mean_return": r} for s, r in [(100, -5.0), (200, 1.0), (300, 2.0), (400, 9.0)]]
+    assert rung_score(rows, 300) == pytest.approx(1.5)  # steps 200 and 300 (150 < step <= 300)
+    assert math.isnan(rung_score(rows[:0], 300))
+
+
+def test_successive_halving_stops_the_worse_candidates_at_the_rung(tmp_path):
+    from rbf_tutorial.sweep import rung_score
+
+    sweep = Sweep(
+        tasks=["Pendulum-v1"],
+        variants=["vanilla"],
+        seeds=[0],
+        scale="quick",
+        final_episodes=2,
+        points=[{}, {"lr": 3e-3}, {"lr": 1e-5, "lr_location": 1e-6}],
+        rungs=[200],
+        keep=0.34,  # 2 of 3 go on
+    )
+    folder = tmp_path / "halving"
+    rows = {r["name"]: r for r in run_sweep(sweep, folder)}
+    trials = sweep.trials()
+    scores = {t.name: rung_score(read_csv(folder / "runs" / t.name / "evaluations.csv"), 200) for t in trials}
+    worst = min(scores, key=scores.get)
+    assert rows[worst]["status"] == "stopped" and rows[worst]["stopped_at"] == 200
+    assert not (folder / "runs" / worst / "final_evaluation.json").exists()
+    assert read_csv(folder / "runs" / worst / "evaluations.csv")[-1]["step"] == 200
+    for name in set(scores) - {worst}:
+        assert rows[name]["status"] == "finished"
+        assert [r["step"] for r in read_csv(folder / "runs" / name / "evaluations.csv")] == [200, 400]
+    with open(folder / "halving.csv", newline="") as f:
+        table = list(csv.DictReader(f))
+    best_first = sorted(scores.values(), reverse=True)
+    assert [float(r["score_at_200"]) for r in table] == pytest.approx(best_first, abs=1e-3)
+    assert [r["stopped_at"] for r in table] == ["", "", "200"]
+    # resuming the finished search runs nothing and keeps the table
+    again = {r["name"]: r["status"] for r in run_sweep(sweep, folder, resume=True)}
+    assert again == {n: r["status"] for n, r in rows.items()}

@@ -341,3 +341,33 @@ def test_epsilon_counts_steps_or_episodes():
         toy_config(epsilon_count="minutes")
     with pytest.raises(ConfigError, match="update_schedule"):
         toy_config(update_schedule="hourly")
+
+
+def test_a_run_paused_at_a_step_resumes_as_if_never_paused(tmp_path, full_and_resumed):
+    """pause_at (successive halving's rungs): stop at the first episode start at or after the step,
+    checkpoint there; the resumed run is the uninterrupted one, row for row and weight for weight."""
+    full, _, _ = full_and_resumed
+    config = toy_config(total_steps=200)
+    root = tmp_path / "paused"
+    agent = RBFDQN(config, TargetReach(), seed=5)
+    train(agent, 200, run_dir=root, progress_bar=False, pause_at=90)
+    assert agent.num_timesteps == 100  # the episode running at step 90 ends at 100
+    assert read_checkpoint(root / "checkpoints" / "last.pt")["counters"]["timesteps"] == 100
+    assert not (root / "final_evaluation.json").exists()
+    # schedules run over the whole run: PER's beta and the clock are those of a 200-step run
+    resumed = RBFDQN(config, TargetReach(), seed=5).learn(
+        200, run_dir=root, progress_bar=False, resume=True, final_episodes=1
+    )
+    assert resumed.num_timesteps == 200
+    for name in ("evaluations.csv", "episodes.csv"):
+        assert same_rows(read_csv(root / name), read_csv(full / name)), name
+    weights = read_checkpoint(full / "checkpoints" / "final.pt")["online"]
+    again = read_checkpoint(root / "checkpoints" / "final.pt")["online"]
+    for key in weights:
+        torch.testing.assert_close(again[key], weights[key], rtol=0, atol=0, msg=key)
+
+
+@pytest.mark.parametrize("bad", [0, -5, 2.5, True])
+def test_pause_at_must_be_a_positive_step(bad):
+    with pytest.raises(ConfigError, match="pause_at must be a positive integer"):
+        train(RBFDQN(toy_config(), TargetReach(), seed=0), 100, pause_at=bad)

@@ -1,0 +1,301 @@
+"""Diagnostics of a training run: the quantities that explain why one learns or fails (DESIGN.md 8.30).
+
+    from rbf_tutorial import RBFDQN, Diagnostics, preset
+    diagnostics = Diagnostics("runs/hopper/diagnostics.csv")
+    RBFDQN(preset("Hopper-v5", "vanilla", "cpu")).learn(callback=diagnostics, run_dir="runs/hopper")
+    diagnostics.rows[-1]["q_bias"]          # or read the CSV, or call the functions below directly
+
+After every evaluation the callback measures, without changing the run (its own environments,
+its own random generator for batches, torch's generator restored, no gradient left on the
+parameters):
+
+- **value estimates**: Q(s_t, a_t) of the greedy action along a few greedy episodes against the
+  discounted Monte-Carlo return G_t = sum_k gamma^k r_{t+k} actually collected from there
+  (`value_vs_returns`). Q above G is overestimation; a Q that runs away before a collapse is
+  divergence. Where an episode was cut by its time limit, the steps whose return misses more than
+  `max_missing` of its weight (gamma^steps left > max_missing: by default 1%, the last 459 steps at
+  gamma 0.99) are left out; on tasks with short time limits (Pendulum's 200 steps) pass a larger
+  max_missing (0.15 keeps the first 12 steps), or no step is kept.
+- **centroids and actions**: how far the N centroids a_i(s) spread over the action box at the
+  visited states (per-dimension standard deviation over centroids, in units of half the range; 0.58
+  for uniform spread), the share of centroid coordinates and of greedy action coordinates on a bound
+  (within 1% of the range) (`centroid_stats`).
+- **the update**: the TD loss and the gradient norms of the value and location modules on a batch
+  drawn uniformly from the replay buffer; the share of terminal transitions in the buffer, and of
+  rewards beyond the clip (`update_stats`).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .agent import Agent
+from .errors import ConfigError
+from .replay import Batch
+from .run_dir import read_csv, write_csv
+
+__all__ = [
+    "DIAGNOSTIC_FIELDS",
+    "Diagnostics",
+    "centroid_stats",
+    "discounted_returns",
+    "greedy_episodes",
+    "update_stats",
+    "value_vs_returns",
+]
+
+BOUND_TOLERANCE = 0.01
+"""A coordinate within this fraction of the action range from a bound counts as on the bound."""
+MAX_MISSING = 0.01
+"""Steps of a time-limited episode whose Monte-Carlo return misses more than this share are dropped."""
+
+DIAGNOSTIC_FIELDS = [
+    "step",
+    "episodes",
+    "mean_return",
+    "q_mean",
+    "mc_return_mean",
+    "q_bias",
+    "q_relative_bias",
+    "q_start",
+    "mc_return_start",
+    "centroid_spread",
+    "centroids_on_bounds",
+    "greedy_on_bounds",
+    "td_loss",
+    "grad_norm_values",
+    "grad_norm_locations",
+    "terminal_share",
+    "clipped_reward_share",
+    "max_abs_reward",
+]
+"""diagnostics.csv: one row per evaluation (see the module's docstring for each quantity)."""
+
+
+def discounted_returns(rewards: np.ndarray, gamma: float) -> np.ndarray:
+    """G_t = r_t + gamma G_{t+1}, G_T = 0: the discounted return from every step of one episode."""
+    rewards = np.asarray(rewards, dtype=np.float64)
+    out = np.zeros_like(rewards)
+    running = 0.0
+    for t in range(len(rewards) - 1, -1, -1):
+        running = rewards[t] + gamma * running
+        out[t] = running
+    return out
+
+
+def greedy_episodes(agent: Agent, n_episodes: int = 5, seed: int | None = None) -> list[dict]:
+    """n greedy episodes (mean weights, no dropout), one environment each; per episode the arrays
+    obs [T, obs_dim], actions [T, A], rewards [T], q [T] (the online network's Q of the greedy action,
+    its mean over quantiles when distributional) and `terminated` (False: cut by the time limit).
+
+    seed: of the first episode (episode i uses seed + i); default the evaluation seeds of
+    `agent.evaluate`, 10_000 + 1_000 * agent seed.
+    """
+    if not isinstance(n_episodes, int) or n_episodes <= 0:
+        raise ConfigError(f"n_episodes must be a positive integer, got {n_episodes!r}")
+    seed = (10_000 + 1_000 * (agent.seed or 0)) if seed is None else seed
+    episodes = []
+    online = agent.online
+    modes = online.locations.training, online.values.training
+    online.locations.eval()
+    online.values.eval()
+    try:
+        for i in range(n_episodes):
+            env = agent.make_eval_env(1)
+            obs, _ = env.reset(seed=[seed + i])
+            record = {"obs": [], "actions": [], "rewards": [], "q": []}
+            while True:
+                with torch.inference_mode():
+                    action, q, _ = online.greedy(
+                        torch.as_tensor(obs, dtype=torch.float32, device=agent.device)
+                    )
+                action = action.cpu().numpy()
+                record["obs"].append(obs[0])
+                record["actions"].append(action[0])
+                record["q"].append(float(q[0]))
+                obs, reward, terminated, truncated, _ = env.step(action)
+                record["rewards"].append(float(reward[0]))
+                if terminated[0] or truncated[0]:
+                    break
+            env.close()
+            episode = {k: np.asarray(v) for k, v in record.items()}
+            episode["terminated"] = bool(terminated[0])
+            episodes.append(episode)
+    finally:
+        online.locations.train(modes[0])
+        online.values.train(modes[1])
+    return episodes
+
+
+def value_vs_returns(episodes: list[dict], gamma: float, max_missing: float = MAX_MISSING) -> dict:
+    """The online Q of the greedy actions against the discounted returns actually collected.
+
+    Steps of time-limited episodes whose return misses more than max_missing of its weight (the
+    rewards past the limit) are left out; nan where no step is left.
+
+    Returns q_mean, mc_return_mean, q_bias (mean of Q - G over the kept steps), q_relative_bias
+    (q_bias / mean |G|), q_start and mc_return_start (at each episode's first state, averaged).
+    """
+    if not 0 < max_missing < 1:
+        raise ConfigError(f"max_missing must be a fraction between 0 and 1, got {max_missing!r}")
+    horizon = math.ceil(math.log(max_missing) / math.log(gamma)) if 0 < gamma < 1 else 0
+    qs, gs, q0, g0 = [], [], [], []
+    for episode in episodes:
+        g = discounted_returns(episode["rewards"], gamma)
+        keep = len(g) if episode["terminated"] else max(len(g) - horizon, 0)
+        qs.append(episode["q"][:keep])
+        gs.append(g[:keep])
+        if keep:
+            q0.append(episode["q"][0])
+            g0.append(g[0])
+    q, g = np.concatenate(qs), np.concatenate(gs)
+    if not len(q):
+        nan = float("nan")
+        return dict(q_mean=nan, mc_return_mean=nan, q_bias=nan, q_relative_bias=nan, q_start=nan,
+                    mc_return_start=nan)  # fmt: skip
+    bias = float(np.mean(q - g))
+    return {
+        "q_mean": float(q.mean()),
+        "mc_return_mean": float(g.mean()),
+        "q_bias": bias,
+        "q_relative_bias": bias / max(float(np.abs(g).mean()), 1e-12),
+        "q_start": float(np.mean(q0)),
+        "mc_return_start": float(np.mean(g0)),
+    }
+
+
+def centroid_stats(agent: Agent, obs: np.ndarray, actions: np.ndarray | None = None) -> dict:
+    """How the centroids a_i(s) at states obs [B, obs_dim] cover the action box, and how often the
+    greedy actions [B, A] (if given) sit on its bounds.
+
+    centroid_spread: the standard deviation over the N centroids of each coordinate, in units of
+    half the action range, averaged over states and dimensions (0.58 for centroids spread uniformly
+    over the box, 0 when they all coincide). centroids_on_bounds, greedy_on_bounds: the share of
+    coordinates within BOUND_TOLERANCE of the range from a bound.
+    """
+    low = torch.as_tensor(agent.action_low, device=agent.device)
+    high = torch.as_tensor(agent.action_high, device=agent.device)
+    locations = agent.online.locations
+    mode = locations.training
+    locations.eval()
+    try:
+        with torch.inference_mode():
+            centroids = locations(torch.as_tensor(obs, dtype=torch.float32, device=agent.device))
+    finally:
+        locations.train(mode)
+    half = (high - low) / 2
+    spread = (centroids.std(dim=1, unbiased=False) / half).mean()
+
+    def on_bounds(points: torch.Tensor) -> float:
+        near = BOUND_TOLERANCE * (high - low)
+        return float(((points - low <= near) | (high - points <= near)).float().mean())
+
+    out = {"centroid_spread": float(spread), "centroids_on_bounds": on_bounds(centroids)}
+    if actions is not None:
+        out["greedy_on_bounds"] = on_bounds(
+            torch.as_tensor(actions, dtype=torch.float32, device=agent.device)
+        )
+    return out
+
+
+def update_stats(agent: Agent, batch_size: int | None = None, rng: np.random.Generator | None = None) -> dict:
+    """The TD loss and the value and location modules' gradient norms on one batch drawn uniformly
+    from agent.buffer by rng (not the agent's generator), in the modes of an update; the share of
+    terminal transitions in the buffer and of rewards beyond the clip. Leaves the run as it was:
+    no gradients written, torch's random state restored."""
+    buffer, config = agent.buffer, agent.config
+    size = len(buffer)
+    if size == 0:
+        raise ConfigError("update_stats needs transitions in the replay buffer")
+    rng = np.random.default_rng(0) if rng is None else rng
+    index = rng.integers(0, size, size=batch_size or config.batch_size)
+    batch = Batch(
+        buffer.obs[index],
+        buffer.actions[index],
+        buffer.rewards[index],
+        buffer.next_obs[index],
+        buffer.terminated[index],
+        buffer.steps[index],
+        index,
+    )
+    online, target = agent.online, agent.target
+    modes = [m.training for m in (online.locations, online.values, target.locations, target.values)]
+    devices = [agent.device] if agent.device.type == "cuda" else []
+    with torch.random.fork_rng(devices=devices):
+        online.train()
+        target.locations.eval()
+        target.values.train(config.noisy)
+        try:
+            loss, _ = agent.losses(*agent.batch_tensors(batch))
+            value_params = list(online.values.parameters())
+            location_params = list(online.locations.parameters())
+            grads = torch.autograd.grad(loss, value_params + location_params, allow_unused=True)
+        finally:
+            for module, mode in zip(
+                (online.locations, online.values, target.locations, target.values), modes
+            ):
+                module.train(mode)
+
+    def norm(gs) -> float:
+        return float(torch.sqrt(sum((g.double() ** 2).sum() for g in gs if g is not None)))
+
+    rewards = buffer.rewards[:size]
+    return {
+        "td_loss": float(loss.detach()),
+        "grad_norm_values": norm(grads[: len(value_params)]),
+        "grad_norm_locations": norm(grads[len(value_params) :]),
+        "terminal_share": float(buffer.terminated[:size].mean()),
+        "clipped_reward_share": float((np.abs(rewards) > config.reward_clip).mean()),
+        "max_abs_reward": float(np.abs(rewards).max()),
+    }
+
+
+class Diagnostics:
+    """A training callback (`learn(callback=Diagnostics(path))`) that measures the diagnostics
+    after every evaluation and appends a row to `rows` and, with a path, to that CSV file.
+
+    episodes: greedy episodes per measurement; max_missing: see value_vs_returns; seed: of the
+    batch generator (the run's own random streams are left alone); then: another callback to chain
+    (its return value is passed on, so it may still stop training).
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike | None = None,
+        episodes: int = 5,
+        max_missing: float = MAX_MISSING,
+        seed: int = 0,
+        then=None,
+    ):
+        if not isinstance(episodes, int) or episodes <= 0:
+            raise ConfigError(f"episodes must be a positive integer, got {episodes!r}")
+        self.path = None if path is None else Path(path)
+        self.episodes, self.max_missing, self.then = episodes, max_missing, then
+        self.rng = np.random.default_rng(seed)
+        self.rows: list[dict] = []
+        if self.path is not None:  # a resumed run: keep the rows measured before
+            self.rows = [{k: int(v) if k in ("step", "episodes") else v for k, v in r.items()}
+                         for r in read_csv(self.path)]  # fmt: skip
+
+    def __call__(self, agent: Agent, row: dict):
+        self.rows = [r for r in self.rows if r["step"] < row["step"]]  # a resume trims the logs too
+        episodes = greedy_episodes(agent, self.episodes)
+        obs = np.concatenate([e["obs"] for e in episodes])
+        actions = np.concatenate([e["actions"] for e in episodes])
+        out = {
+            "step": row["step"],
+            "episodes": self.episodes,
+            "mean_return": float(np.mean([e["rewards"].sum() for e in episodes])),
+        }
+        out |= value_vs_returns(episodes, agent.config.gamma, self.max_missing)
+        out |= centroid_stats(agent, obs, actions)
+        out |= update_stats(agent, rng=self.rng) if len(agent.buffer) else {}
+        self.rows.append({k: out.get(k, float("nan")) for k in DIAGNOSTIC_FIELDS})
+        if self.path is not None:
+            write_csv(self.path, DIAGNOSTIC_FIELDS, self.rows)
+        return None if self.then is None else self.then(agent, row)
