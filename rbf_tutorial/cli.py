@@ -1,4 +1,4 @@
-"""Command line: `python -m rbf_tutorial train | evaluate | render | summarize | sweep | report`
+"""Command line: `python -m rbf_tutorial train | evaluate | render | diagnose | summarize | sweep | report`
 (see --help on each).
 
 Errors the package raises on purpose (bad input, an unusable checkpoint or run directory, diverged
@@ -195,6 +195,24 @@ def _parser() -> argparse.ArgumentParser:
     )
     report.add_argument("--compare", nargs=2, default=None, metavar=("A", "B"), help="variants to compare")
 
+    diagnose = sub.add_parser(
+        "diagnose",
+        parents=[common],
+        help="diagnostics of checkpoints: Q against Monte-Carlo returns, centroids, gradients",
+        description="For each checkpoint (with its replay buffer when one lies beside it): the row of "
+        "rbf_tutorial/diagnostics.py, printed as JSON and, with --out, written as a CSV.",
+    )
+    diagnose.add_argument("checkpoints", nargs="+", help=".pt files written by training (or run directories)")
+    diagnose.add_argument("--episodes", type=_positive_int, default=5, help="greedy episodes (default 5)")
+    diagnose.add_argument(
+        "--max-missing",
+        type=float,
+        default=0.01,
+        help="leave out steps whose Monte-Carlo return misses more than this share (default 0.01)",
+    )
+    diagnose.add_argument("--out", default=None, help="a CSV file for the rows")
+    diagnose.add_argument("--device", default="auto")
+
     summary = sub.add_parser(
         "summarize",
         parents=[common],
@@ -249,6 +267,27 @@ def cmd_train(args) -> int:
     print(f"learning curve: {run.learning_curve_png} and {run.evaluations_csv}; checkpoint: {run.final}")
     if not args.no_video:
         print(f"rollout video: {run.rollout_mp4}")
+    return 0
+
+
+def cmd_diagnose(args) -> int:
+    from .checkpoint import buffer_path
+    from .diagnostics import DIAGNOSTIC_FIELDS, measure
+    from .run_dir import write_csv
+
+    rows = []
+    for given in args.checkpoints:
+        path = Path(given)
+        if path.is_dir():  # a run directory: its latest checkpoint
+            path = RunDirectory(path).last
+        agent = RBFDQN.load(path, device=args.device)
+        if buffer_path(path).is_file():
+            agent.load_buffer(buffer_path(path))
+        row = {"checkpoint": str(given)} | measure(agent, args.episodes, args.max_missing)
+        rows.append(row)
+        print(json.dumps({k: round(v, 4) if isinstance(v, float) else v for k, v in row.items()}))
+    if args.out:
+        write_csv(args.out, ["checkpoint", *DIAGNOSTIC_FIELDS], rows)
     return 0
 
 
@@ -357,6 +396,7 @@ def cmd_report(args) -> int:
 COMMANDS = {
     "train": cmd_train,
     "evaluate": cmd_evaluate,
+    "diagnose": cmd_diagnose,
     "render": cmd_render,
     "summarize": cmd_summarize,
     "sweep": cmd_sweep,

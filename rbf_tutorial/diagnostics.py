@@ -45,6 +45,7 @@ __all__ = [
     "centroid_stats",
     "discounted_returns",
     "greedy_episodes",
+    "measure",
     "update_stats",
     "value_vs_returns",
 ]
@@ -58,6 +59,7 @@ DIAGNOSTIC_FIELDS = [
     "step",
     "episodes",
     "mean_return",
+    "mean_length",
     "q_mean",
     "mc_return_mean",
     "q_bias",
@@ -255,6 +257,26 @@ def update_stats(agent: Agent, batch_size: int | None = None, rng: np.random.Gen
     }
 
 
+def measure(
+    agent: Agent, episodes: int = 5, max_missing: float = MAX_MISSING, rng: np.random.Generator | None = None
+) -> dict:
+    """One row of DIAGNOSTIC_FIELDS for the agent as it is now (the update's quantities are nan
+    while its replay buffer is empty, as after RBFDQN.load without the buffer)."""
+    played = greedy_episodes(agent, episodes)
+    obs = np.concatenate([e["obs"] for e in played])
+    actions = np.concatenate([e["actions"] for e in played])
+    out = {
+        "step": agent.num_timesteps,
+        "episodes": episodes,
+        "mean_return": float(np.mean([e["rewards"].sum() for e in played])),
+        "mean_length": float(np.mean([len(e["rewards"]) for e in played])),
+    }
+    out |= value_vs_returns(played, agent.config.gamma, max_missing)
+    out |= centroid_stats(agent, obs, actions)
+    out |= update_stats(agent, rng=rng) if len(agent.buffer) else {}
+    return {k: out.get(k, float("nan")) for k in DIAGNOSTIC_FIELDS}
+
+
 class Diagnostics:
     """A training callback (`learn(callback=Diagnostics(path))`) that measures the diagnostics
     after every evaluation and appends a row to `rows` and, with a path, to that CSV file.
@@ -284,18 +306,7 @@ class Diagnostics:
 
     def __call__(self, agent: Agent, row: dict):
         self.rows = [r for r in self.rows if r["step"] < row["step"]]  # a resume trims the logs too
-        episodes = greedy_episodes(agent, self.episodes)
-        obs = np.concatenate([e["obs"] for e in episodes])
-        actions = np.concatenate([e["actions"] for e in episodes])
-        out = {
-            "step": row["step"],
-            "episodes": self.episodes,
-            "mean_return": float(np.mean([e["rewards"].sum() for e in episodes])),
-        }
-        out |= value_vs_returns(episodes, agent.config.gamma, self.max_missing)
-        out |= centroid_stats(agent, obs, actions)
-        out |= update_stats(agent, rng=self.rng) if len(agent.buffer) else {}
-        self.rows.append({k: out.get(k, float("nan")) for k in DIAGNOSTIC_FIELDS})
+        self.rows.append(measure(agent, self.episodes, self.max_missing, self.rng))
         if self.path is not None:
             write_csv(self.path, DIAGNOSTIC_FIELDS, self.rows)
         return None if self.then is None else self.then(agent, row)

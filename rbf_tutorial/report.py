@@ -8,7 +8,9 @@ evaluation) as an interquartile mean with a bootstrap 95% interval and as a mean
 (evaluations excluded) of the first evaluation at or above it; with two variants to compare,
 P(A > B) per task and over tasks, with a stratified bootstrap interval. Writes SWEEP_DIR/report/:
 summary.csv, summary.md, comparison.csv (with --compare), and curves_TASK.png (mean and 95% band
-against environment steps and against training seconds).
+against environment steps and against training seconds). For a successive-halving search (a
+halving.csv in the folder) summary.md also gives each candidate's score at each rung, and
+halving_TASK.png draws every candidate's evaluations, the stopped ones included.
 """
 
 from __future__ import annotations
@@ -126,7 +128,11 @@ def build_report(
     if comparison:
         write_csv(out / "comparison.csv", list(comparison[0]), comparison)
     figures = [_curves(task, groups, out, threshold) for task in dict.fromkeys(k[0] for k in groups)]
-    (out / "summary.md").write_text(_markdown(folder, rows, comparison, threshold, compare, figures))
+    text = _markdown(folder, rows, comparison, threshold, compare, figures)
+    halving = _read_text_csv(folder / "halving.csv")
+    if halving:
+        text += "\n" + _halving_markdown(halving, _halving_figures(folder, halving, out))
+    (out / "summary.md").write_text(text)
     return {"rows": rows, "comparison": comparison, "folder": out, "figures": figures}
 
 
@@ -237,6 +243,53 @@ def _markdown(folder, rows, comparison, threshold, compare, figures) -> str:
         ]
     lines += [""] + [f"![{p.stem}]({p.name})" for p in figures] + [""]
     return "\n".join(lines)
+
+
+def _halving_markdown(table: list[dict], figures: list[Path]) -> str:
+    rungs = [k for k in table[0] if k.startswith("score_at_")]
+    lines = [
+        "## Successive halving",
+        "",
+        "Score at a rung: the mean evaluation return over the second half of the steps up to it, "
+        "averaged over seeds; the best candidates go on (halving.csv).",
+        "",
+    ]
+    head = ["task", "variant", "overrides", "seeds"] + [f"score at {k[9:]}" for k in rungs] + ["stopped at"]
+    lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for row in table:
+        overrides = "" if row["overrides"] == "{}" else row["overrides"]
+        cells = [row["task"], row["variant"], overrides, row["seeds"]]
+        cells += [row[k] for k in rungs] + [row["stopped_at"] or "-"]
+        lines.append("| " + " | ".join(cells) + " |")
+    lines += [""] + [f"![{p.stem}]({p.name})" for p in figures] + [""]
+    return "\n".join(lines)
+
+
+def _halving_figures(folder: Path, table: list[dict], out: Path) -> list[Path]:
+    from matplotlib.figure import Figure
+
+    from .run_dir import read_csv
+
+    trials = {row["name"]: row for row in _read_text_csv(folder / "trials.csv")}
+    paths = []
+    for task in dict.fromkeys(row["task"] for row in table):
+        fig = Figure(figsize=(9, 5))
+        ax = fig.subplots()
+        for name, trial in sorted(trials.items()):
+            rows = read_csv(folder / "runs" / name / "evaluations.csv")
+            if trial["task"] != task or not rows:
+                continue
+            label = f"{trial['variant']} {'' if trial['overrides'] == '{}' else trial['overrides']}"
+            style = ":" if trial["status"] == "stopped" else "-"
+            ax.plot([r["step"] for r in rows], [r["mean_return"] for r in rows], style, label=label)
+        ax.set_xlabel("environment steps")
+        ax.set_ylabel("mean greedy return")
+        ax.set_title(f"{task}: every candidate (dotted: stopped at a rung)")
+        ax.legend(fontsize=6)
+        fig.tight_layout()
+        paths.append(out / f"halving_{task}.png")
+        fig.savefig(paths[-1], dpi=110)
+    return paths
 
 
 def _num(value) -> str:

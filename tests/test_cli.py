@@ -94,7 +94,8 @@ def test_train_set_overrides_config_fields_and_names_the_run(tmp_path):
 def test_help_on_each_command(capsys):
     proc = subprocess.run([sys.executable, "-m", "rbf_tutorial", "--help"], capture_output=True, text=True)
     assert proc.returncode == 0 and "usage:" in proc.stdout
-    for argv in (["train", "--help"], ["evaluate", "--help"], ["render", "--help"], ["summarize", "--help"]):
+    commands = ("train", "evaluate", "render", "diagnose", "summarize")
+    for argv in ([c, "--help"] for c in commands):
         with pytest.raises(SystemExit) as info:
             main(argv)
         out = capsys.readouterr().out
@@ -218,3 +219,25 @@ def test_summarize_prints_the_table_and_writes_it(tmp_path, capsys):
     assert (tmp_path / "runs" / "summary.csv").is_file()
     assert main(["summarize", str(tmp_path / "empty")]) == 2
     assert capsys.readouterr().err.startswith("error: no run directories")
+
+
+def test_train_diagnostics_and_diagnose_measure_the_same_agent(tmp_path, capsys):
+    from rbf_tutorial.diagnostics import DIAGNOSTIC_FIELDS, measure
+    from rbf_tutorial.run_dir import read_csv
+
+    out = tmp_path / "runs"
+    argv = ["train", "Pendulum-v1", "--variant", "vanilla", "--scale", "quick", "--out", str(out)]
+    assert main([*argv, "--diagnostics", "--final-episodes", "1", "--quiet", "--no-video"]) == 0
+    (run,) = out.iterdir()
+    rows = read_csv(run / "diagnostics.csv")
+    assert [r["step"] for r in rows] == [200, 400] and list(rows[0]) == DIAGNOSTIC_FIELDS
+    capsys.readouterr()
+    csv_out = tmp_path / "d.csv"
+    assert main(["diagnose", str(run), "--episodes", "2", "--max-missing", "0.2", "--out", str(csv_out)]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    agent = RBFDQN.load(run / "checkpoints" / "last.pt")
+    agent.load_buffer(run / "checkpoints" / "last.buffer.npz")
+    expected = measure(agent, 2, 0.2)
+    assert printed["step"] == 400 and printed["q_start"] == pytest.approx(expected["q_start"], abs=1e-3)
+    assert printed["terminal_share"] == expected["terminal_share"] == 0.0  # Pendulum never terminates
+    assert csv_out.read_text().splitlines()[0] == ",".join(["checkpoint", *DIAGNOSTIC_FIELDS])

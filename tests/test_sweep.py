@@ -371,6 +371,9 @@ def test_successive_halving_stops_the_worse_candidates_at_the_rung(tmp_path):
     best_first = sorted(scores.values(), reverse=True)
     assert [float(r["score_at_200"]) for r in table] == pytest.approx(best_first, abs=1e-3)
     assert [r["stopped_at"] for r in table] == ["", "", "200"]
+    build_report(folder)
+    assert "## Successive halving" in (folder / "report" / "summary.md").read_text()
+    assert (folder / "report" / "halving_Pendulum-v1.png").is_file()
     # resuming the finished search runs nothing and keeps the table
     again = {r["name"]: r["status"] for r in run_sweep(sweep, folder, resume=True)}
     assert again == {n: r["status"] for n, r in rows.items()}
