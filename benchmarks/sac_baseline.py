@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from pathlib import Path
 
@@ -127,10 +128,14 @@ def train(task: str, seed: int, steps: int, out: Path, eval_every: int, eval_epi
                     "episodes": eval_episodes,
                 }
             )
-            # the model and buffer first, then the log: a kill between them repeats no row
-            self.model.save(checkpoint)
-            self.model.save_replay_buffer(buffer)
+            # the log first, then the buffer, then the model, each written whole and renamed into
+            # place: a resume keeps only the rows up to the model's step, so a kill anywhere
+            # repeats at most one evaluation and never pairs a model with another step's buffer
             write_csv(root / "evaluations.csv", EVAL_FIELDS, rows)
+            self.model.save_replay_buffer(buffer.with_suffix(".tmp.pkl"))
+            os.replace(buffer.with_suffix(".tmp.pkl"), buffer)
+            self.model.save(checkpoint.with_suffix(".tmp.zip"))
+            os.replace(checkpoint.with_suffix(".tmp.zip"), checkpoint)
             print(f"{task} SAC seed {seed}: step {step} return {returns.mean():.1f}", flush=True)
             return True
 
@@ -177,6 +182,10 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--resume", action="store_true")
     args = parser.parse_args()
+    for name in ("steps", "eval_every", "eval_episodes", "threads"):
+        value = getattr(args, name)
+        if value is not None and value <= 0:
+            parser.error(f"--{name.replace('_', '-')} must be a positive integer, got {value}")
     torch.set_num_threads(args.threads)
     config = preset(args.task, "vanilla", "cpu")
     train(

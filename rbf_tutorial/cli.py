@@ -381,7 +381,7 @@ def cmd_sweep(args) -> int:
     for row in rows:
         if row["status"] == "errored":
             print(f"  {row['name']}: {row['error']}")
-    return 0 if counts["finished"] == len(rows) else 1
+    return 0 if counts["finished"] + counts["stopped"] == len(rows) else 1
 
 
 def cmd_report(args) -> int:

@@ -13,7 +13,7 @@ parameters):
   discounted Monte-Carlo return G_t = sum_k gamma^k r_{t+k} actually collected from there
   (`value_vs_returns`). Q above G is overestimation; a Q that runs away before a collapse is
   divergence. Where an episode was cut by its time limit, the steps whose return misses more than
-  `max_missing` of its weight (gamma^steps left > max_missing: by default 1%, the last 459 steps at
+  `max_missing` of its weight (gamma^steps left > max_missing: by default 1%, the last 458 steps at
   gamma 0.99) are left out; on tasks with short time limits (Pendulum's 200 steps) pass a larger
   max_missing (0.15 keeps the first 12 steps), or no step is kept.
 - **centroids and actions**: how far the N centroids a_i(s) spread over the action box at the
@@ -149,7 +149,8 @@ def value_vs_returns(episodes: list[dict], gamma: float, max_missing: float = MA
     qs, gs, q0, g0 = [], [], [], []
     for episode in episodes:
         g = discounted_returns(episode["rewards"], gamma)
-        keep = len(g) if episode["terminated"] else max(len(g) - horizon, 0)
+        # step t misses gamma^(T - t) of its return: kept while T - t >= horizon
+        keep = len(g) if episode["terminated"] else max(len(g) - horizon + 1, 0)
         qs.append(episode["q"][:keep])
         gs.append(g[:keep])
         if keep:
@@ -296,6 +297,8 @@ class Diagnostics:
     ):
         if not isinstance(episodes, int) or episodes <= 0:
             raise ConfigError(f"episodes must be a positive integer, got {episodes!r}")
+        if not 0 < max_missing < 1:
+            raise ConfigError(f"max_missing must be a fraction between 0 and 1, got {max_missing!r}")
         self.path = None if path is None else Path(path)
         self.episodes, self.max_missing, self.then = episodes, max_missing, then
         self.rng = np.random.default_rng(seed)

@@ -110,6 +110,8 @@ class Sweep:
             k: list(v) if isinstance(v, (list, tuple)) else [v] for k, v in self.overrides.items()
         }
         self.points = [dict(p) if isinstance(p, dict) else p for p in self.points]
+        if not isinstance(self.rungs, (list, tuple)):
+            raise ConfigError(f"rungs must be a list of step counts, got {self.rungs!r}")
         self.rungs = list(self.rungs)
         self.validate()
 
@@ -144,8 +146,8 @@ class Sweep:
                 raise ConfigError(f"rungs must be positive step counts, got {self.rungs}")
             if self.rungs != sorted(set(self.rungs)):
                 raise ConfigError(f"rungs must ascend without repeats, got {self.rungs}")
-            if not (isinstance(self.keep, (int, float)) and 0 < self.keep < 1):
-                raise ConfigError(f"keep must be a fraction between 0 and 1 (exclusive), got {self.keep!r}")
+        if not (isinstance(self.keep, (int, float)) and 0 < self.keep < 1):
+            raise ConfigError(f"keep must be a fraction between 0 and 1 (exclusive), got {self.keep!r}")
         known = {f.name for f in dataclasses.fields(Config)} - {"task", "variant", "scale", "extra"}
         point_values: dict[str, list] = {}
         for point in self.points:
@@ -167,11 +169,17 @@ class Sweep:
         if repeated:
             raise ConfigError(f"the grid repeats trials (a value given twice?): {repeated}")
         for trial in self.trials():
-            length = trial.config().total_steps
-            if self.rungs and self.rungs[-1] >= length:
+            config = trial.config()
+            if self.rungs and self.rungs[-1] >= config.total_steps:
                 raise ConfigError(
-                    f"rung {self.rungs[-1]} is not below the run length {length} of {trial.name}: "
-                    "rungs are steps where a run can still be stopped"
+                    f"rung {self.rungs[-1]} is not below the run length {config.total_steps} of "
+                    f"{trial.name}: rungs are steps where a run can still be stopped"
+                )
+            off = [r for r in self.rungs if r % config.eval_every]
+            if off:
+                raise ConfigError(
+                    f"rungs {off} are not multiples of {trial.name}'s eval_every {config.eval_every}: a "
+                    "rung is scored by the evaluations up to it, so it must fall on one"
                 )
 
     def trials(self) -> list[Trial]:
@@ -373,7 +381,7 @@ def _run_trial(tune_config: dict) -> None:
                 train(
                     agent,
                     agent.config.total_steps,
-                    callback=report,
+                    callback=callback,
                     run_dir=run,
                     progress_bar=False,
                     resume=True,
@@ -481,6 +489,8 @@ def run_sweep(
     alive = trials
     for rung in [*sweep.rungs, None]:  # None: the end of the runs
         pending = [t for t in alive if not _reached(folder, t, rung)]
+        for trial in pending:  # an earlier attempt's error is not this one's
+            errors.pop(trial.name, None)
         if pending:
             errors |= _fit(sweep, folder, pending, cpus_per_trial, address, num_cpus, device, rung)
         if rung is None:

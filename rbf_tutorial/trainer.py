@@ -99,7 +99,10 @@ def train(
             step = agent.num_timesteps
             if step % config.eval_every == 0 or step == total_timesteps:
                 row = books.evaluate()
-                stop = callback is not None and callback(agent, row) is False
+                if callback is not None:  # its time counts with the evaluations', not training's
+                    started = time.perf_counter()
+                    stop = callback(agent, row) is False
+                    books.clock.eval_seconds += time.perf_counter() - started
             if terminated or truncated:
                 books.end_episode()
                 obs = None
@@ -108,7 +111,9 @@ def train(
         raise books.diverged(error) from None
     finally:
         books.close()
-    books.finish(mid_episode=obs is not None)
+    books.finish(
+        mid_episode=obs is not None, paused=pause_at is not None and agent.num_timesteps < total_timesteps
+    )
     return clock
 
 
@@ -274,14 +279,15 @@ class _Bookkeeping:
         if self.writer is not None:
             self.writer.close()
 
-    def finish(self, mid_episode: bool) -> None:
+    def finish(self, mid_episode: bool, paused: bool = False) -> None:
         """The end of train(): final.pt, and last.pt at an episode end or at the run's last step
         (there mid-episode: resuming that run to a larger total starts a fresh episode, so it is not
-        the same as one longer run)."""
+        the same as one longer run). paused (pause_at): last.pt only, the run is not over."""
         self._tick()
         if self.run is None:
             return
-        self.agent.save(self.run.final)
+        if not paused:
+            self.agent.save(self.run.final)
         if not mid_episode or self.agent.num_timesteps >= self.total:
             self.checkpoint()
         else:  # stopped by the callback mid-episode: keep the last episode-end checkpoint

@@ -29,13 +29,13 @@ def test_discounted_returns_against_the_double_sum():
 
 def test_value_vs_returns_drops_the_steps_a_time_limit_cut_short():
     gamma, rng = 0.9, np.random.default_rng(1)
-    # horizon: gamma^h <= 0.05 first at h = ceil(log 0.05 / log 0.9) = 29
+    # step t misses 0.9^(40 - t) of its return: <= 0.05 while 40 - t >= 29 (log 0.05 / log 0.9 = 28.4)
     cut = {"rewards": rng.normal(size=40), "q": rng.normal(size=40), "terminated": False}
     ended = {"rewards": rng.normal(size=10), "q": rng.normal(size=10), "terminated": True}
     out = value_vs_returns([cut, ended], gamma, max_missing=0.05)
-    g_cut = [sum(gamma**k * cut["rewards"][t + k] for k in range(40 - t)) for t in range(40 - 29)]
+    g_cut = [sum(gamma**k * cut["rewards"][t + k] for k in range(40 - t)) for t in range(12)]
     g_end = [sum(gamma**k * ended["rewards"][t + k] for k in range(10 - t)) for t in range(10)]
-    q = np.concatenate([cut["q"][:11], ended["q"]])
+    q = np.concatenate([cut["q"][:12], ended["q"]])
     g = np.array(g_cut + g_end)
     assert out["q_mean"] == pytest.approx(q.mean())
     assert out["mc_return_mean"] == pytest.approx(g.mean())
@@ -152,5 +152,7 @@ def test_chained_callback_still_stops_training():
 def test_bad_arguments_name_what_is_accepted(trained):
     with pytest.raises(ConfigError, match="episodes must be a positive integer"):
         Diagnostics(episodes=0)
+    with pytest.raises(ConfigError, match="max_missing must be a fraction"):
+        Diagnostics(max_missing=0.0)
     with pytest.raises(ConfigError, match="n_episodes must be a positive integer"):
         greedy_episodes(trained, 0)

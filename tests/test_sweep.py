@@ -327,6 +327,8 @@ def test_points_are_candidates_crossed_with_the_overrides():
         (dict(rungs=[0]), "positive step counts"),
         (dict(rungs=[400]), "not below the run length 400"),
         (dict(rungs=[200], keep=1.0), "keep must be a fraction"),
+        (dict(rungs=[300]), r"not multiples of .* eval_every 200"),
+        (dict(rungs=200), "rungs must be a list"),
     ],
 )
 def test_bad_points_and_rungs_are_refused(changes, match):

@@ -353,7 +353,7 @@ def test_a_run_paused_at_a_step_resumes_as_if_never_paused(tmp_path, full_and_re
     train(agent, 200, run_dir=root, progress_bar=False, pause_at=90)
     assert agent.num_timesteps == 100  # the episode running at step 90 ends at 100
     assert read_checkpoint(root / "checkpoints" / "last.pt")["counters"]["timesteps"] == 100
-    assert not (root / "final_evaluation.json").exists()
+    assert not (root / "final_evaluation.json").exists() and not (root / "checkpoints" / "final.pt").exists()
     # schedules run over the whole run: PER's beta and the clock are those of a 200-step run
     resumed = RBFDQN(config, TargetReach(), seed=5).learn(
         200, run_dir=root, progress_bar=False, resume=True, final_episodes=1
