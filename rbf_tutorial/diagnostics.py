@@ -36,7 +36,6 @@ import torch
 
 from .agent import Agent
 from .errors import ConfigError
-from .replay import Batch
 from .run_dir import read_csv, write_csv
 
 __all__ = [
@@ -217,15 +216,7 @@ def update_stats(agent: Agent, batch_size: int | None = None, rng: np.random.Gen
         raise ConfigError("update_stats needs transitions in the replay buffer")
     rng = np.random.default_rng(0) if rng is None else rng
     index = rng.integers(0, size, size=batch_size or config.batch_size)
-    batch = Batch(
-        buffer.obs[index],
-        buffer.actions[index],
-        buffer.rewards[index],
-        buffer.next_obs[index],
-        buffer.terminated[index],
-        buffer.steps[index],
-        index,
-    )
+    batch = buffer.gather(index)
     online, target = agent.online, agent.target
     modes = [m.training for m in (online.locations, online.values, target.locations, target.values)]
     devices = [agent.device] if agent.device.type == "cuda" else []

@@ -42,7 +42,7 @@ class PrioritizedReplay(ReplayBuffer):
         indices = self.tree.sample(batch_size, self.rng)
         probabilities = self.tree[indices] / self.tree.total
         weights = (self.size * probabilities) ** (-beta)
-        batch = self._gather(indices)
+        batch = self.gather(indices)
         batch.weights = (weights / weights.max()).astype(np.float32)
         return batch
 

@@ -49,7 +49,8 @@ class ReplayBuffer:
         self.size = min(self.size + 1, self.capacity)
         return i
 
-    def _gather(self, indices: np.ndarray) -> Batch:
+    def gather(self, indices: np.ndarray) -> Batch:
+        """The transitions at these positions as a Batch (no weights)."""
         return Batch(
             self.obs[indices],
             self.actions[indices],
@@ -64,7 +65,7 @@ class ReplayBuffer:
         """Uniform sample with replacement."""
         if self.size == 0:
             raise ValueError("cannot sample from an empty replay buffer")
-        return self._gather(self.rng.integers(0, self.size, size=batch_size))
+        return self.gather(self.rng.integers(0, self.size, size=batch_size))
 
     _ARRAYS = ("obs", "actions", "rewards", "next_obs", "terminated", "steps")
     STATE_KEYS = frozenset(_ARRAYS) | {"position", "size"}

@@ -23,7 +23,7 @@ import numpy as np
 
 from .errors import RunDirectoryError
 from .plotting import plot_learning_curves
-from .run_dir import Run, read_json, read_run, steps_to_threshold, write_csv
+from .run_dir import Run, read_json, read_run, read_text_csv, steps_to_threshold, write_csv
 from .stats import mean_interval, probability_of_improvement_interval, stratified_interval
 
 SUMMARY_FIELDS = [
@@ -47,7 +47,7 @@ def find_runs(folder: str | os.PathLike) -> list[tuple[Run, str]]:
     folder itself)."""
     folder = Path(folder)
     root = folder / "runs" if (folder / "runs").is_dir() else folder
-    labels = {row["name"]: row["overrides"] for row in _read_text_csv(folder / "trials.csv")}
+    labels = {row["name"]: row["overrides"] for row in read_text_csv(folder / "trials.csv")}
     runs = []
     for config in sorted(root.glob("*/config.json")):
         run = read_run(config.parent)
@@ -56,15 +56,6 @@ def find_runs(folder: str | os.PathLike) -> list[tuple[Run, str]]:
     if not runs:
         raise RunDirectoryError(f"no finished run directories (with final_evaluation.json) under {root}")
     return runs
-
-
-def _read_text_csv(path: Path) -> list[dict]:
-    import csv
-
-    if not path.is_file():
-        return []
-    with open(path, newline="") as f:
-        return list(csv.DictReader(f))
 
 
 def _train_seconds(row: dict) -> float:
@@ -129,7 +120,7 @@ def build_report(
         write_csv(out / "comparison.csv", list(comparison[0]), comparison)
     figures = [_curves(task, groups, out, threshold) for task in dict.fromkeys(k[0] for k in groups)]
     text = _markdown(folder, rows, comparison, threshold, compare, figures)
-    halving = _read_text_csv(folder / "halving.csv")
+    halving = read_text_csv(folder / "halving.csv")
     if halving:
         text += "\n" + _halving_markdown(halving, _halving_figures(folder, halving, out))
     (out / "summary.md").write_text(text)
@@ -270,7 +261,7 @@ def _halving_figures(folder: Path, table: list[dict], out: Path) -> list[Path]:
 
     from .run_dir import read_csv
 
-    trials = {row["name"]: row for row in _read_text_csv(folder / "trials.csv")}
+    trials = {row["name"]: row for row in read_text_csv(folder / "trials.csv")}
     paths = []
     for task in dict.fromkeys(row["task"] for row in table):
         fig = Figure(figsize=(9, 5))

@@ -83,6 +83,15 @@ def read_csv(path: str | os.PathLike) -> list[dict]:
         return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
 
 
+def read_text_csv(path: str | os.PathLike) -> list[dict]:
+    """Rows of a CSV as dicts of strings, as written (trials.csv, halving.csv); [] if it does not exist."""
+    path = Path(path)
+    if not path.is_file():
+        return []
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
 def write_json(path: str | os.PathLike, data: Any) -> Path:
     """Write JSON atomically."""
     path = Path(path)

@@ -54,7 +54,7 @@ from .diagnostics import Diagnostics
 from .errors import ClusterError, ConfigError, RBFTutorialError, RunDirectoryError
 from .presets import preset
 from .rbfdqn import RBFDQN
-from .run_dir import RunDirectory, read_json, write_csv, write_json
+from .run_dir import RunDirectory, read_json, read_text_csv, write_csv, write_json
 from .trainer import train
 from .variants import SWITCHES
 
@@ -559,7 +559,7 @@ def _promote(sweep: Sweep, folder: Path, alive: list[Trial], rung: int, errors: 
         names.sort(key=lambda n: -scores[n])
         kept |= set(names[: max(1, math.ceil(len(names) * sweep.keep - 1e-9))])
     path = folder / "halving.csv"
-    table = {row["candidate"]: row for row in _read_rows(path)}
+    table = {row["candidate"]: row for row in read_text_csv(path)}
     for name, group in by_candidate.items():
         row = table.setdefault(
             name,
@@ -580,15 +580,6 @@ def _promote(sweep: Sweep, folder: Path, alive: list[Trial], rung: int, errors: 
     )
     write_csv(path, columns, [{c: row.get(c, "") for c in columns} for row in ordered])
     return [t for t in alive if t.candidate in kept]
-
-
-def _read_rows(path: Path) -> list[dict]:
-    import csv
-
-    if not path.is_file():
-        return []
-    with open(path, newline="") as f:
-        return list(csv.DictReader(f))
 
 
 def _as_float(value) -> float:
