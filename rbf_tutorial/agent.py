@@ -129,7 +129,7 @@ class Agent:
 
     @property
     def epsilon(self) -> float:
-        """The exploration rate at the current step (0 with Gaussian exploration)."""
+        """The exploration rate at the current step (0 with Gaussian exploration or none)."""
         config = self.config
         if config.exploration != "epsilon":
             return 0.0
@@ -141,8 +141,9 @@ class Agent:
         """One action [A] for one observation [obs_dim].
 
         explore=True is the behaviour policy of training (DESIGN.md §4): noisy weights when
-        config.noisy, then epsilon-greedy (a uniform action with probability `epsilon`) or Gaussian
-        noise clipped to the bounds. explore=False: the greedy centroid with the mean weights.
+        config.noisy, then epsilon-greedy (a uniform action with probability `epsilon`), Gaussian
+        noise clipped to the bounds, or nothing more (exploration 'none'). explore=False: the greedy
+        centroid with the mean weights.
         """
         config = self.config
         if not explore:
@@ -152,6 +153,8 @@ class Agent:
         if config.exploration == "epsilon":
             if self.rng.random() < self.epsilon:
                 return self.rng.uniform(self.action_low, self.action_high).astype(np.float32)
+            return self._greedy(obs[None])[0]
+        if config.exploration == "none":
             return self._greedy(obs[None])[0]
         noise = self.rng.normal(0.0, config.gaussian_sigma, self.action_dim) * (
             (self.action_high - self.action_low) / 2
@@ -258,7 +261,8 @@ class Agent:
         else:
             batch = self.buffer.sample(config.batch_size)
         obs, actions, rewards, next_obs, discounts = self.batch_tensors(batch)
-        weights = torch.as_tensor(batch.weights, device=self.device) if config.per else None
+        use_weights = config.per and config.per_weights  # False: the authors' code (DESIGN.md 8.9)
+        weights = torch.as_tensor(batch.weights, device=self.device) if use_weights else None
         self.online.train()
         self.target.locations.eval()  # no dropout in the target's centroids
         self.target.values.train(config.noisy)  # the target's values are noisy too (DESIGN.md 8.12)

@@ -19,13 +19,14 @@ SCALES = ("paper", "cpu", "quick")
 DUELING_OPERATORS = ("max", "mean", "base_offset")
 TD_LOSSES = ("mse", "huber")
 QUANTILE_REDUCTIONS = ("sum", "mean")
-EXPLORATIONS = ("epsilon", "gaussian")
+EXPLORATIONS = ("epsilon", "gaussian", "none")
 EPSILON_COUNTS = ("steps", "episodes")
 UPDATE_SCHEDULES = ("step", "episode")
 BOOLEAN_FIELDS = (
     "double",
     "dueling",
     "per",
+    "per_weights",
     "distributional",
     "noisy",
     "fused_adam",
@@ -93,7 +94,8 @@ class Config:
     # --- exploration (DESIGN.md §4) ---
     exploration: str = "epsilon"
     """'epsilon': eps = min(1, (step / steps_per_episode) ** (-1 / epsilon_exponent));
-    'gaussian': greedy action plus N(0, gaussian_sigma) noise, clipped to the bounds."""
+    'gaussian': greedy action plus N(0, gaussian_sigma) noise, clipped to the bounds;
+    'none': the greedy action (of the noisy weights with noisy=True: parameter noise alone explores)."""
     epsilon_exponent: float = 2.75
     """Exponent of the epsilon schedule."""
     epsilon_count: str = "steps"
@@ -122,6 +124,9 @@ class Config:
     """...to this value at total_steps."""
     per_eps: float = 1e-6
     """Added to every priority so no transition has zero probability."""
+    per_weights: bool = True
+    """Scale each sample's loss by its importance weight (normalised by the batch's max). False: as
+    the authors' code, which computed the weights and never used them (no correction of the bias)."""
     distributional: bool = False
     """Quantile-regression value head: N x n_quantiles values (sec. 3.2)."""
     n_quantiles: int = 200

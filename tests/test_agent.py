@@ -70,6 +70,42 @@ def test_epsilon_schedule():
     assert epsilon_at(200 * 2.75**2.75, 200, 2.75) == pytest.approx(1 / 2.75)
 
 
+def test_exploration_none_acts_greedily_with_the_noisy_weights():
+    obs = np.random.default_rng(0).uniform(-1, 1, size=(6, 2)).astype(np.float32)
+    plain = RBFDQN(toy_config("vanilla", exploration="none"), TargetReach(), seed=0)
+    state = plain.rng.bit_generator.state
+    for o in obs:  # epsilon would be 1 at step 0: every action would be uniform
+        np.testing.assert_array_equal(plain.act(o), plain.act(o, explore=False))
+    assert plain.rng.bit_generator.state == state and plain.epsilon == 0.0
+    noisy = RBFDQN(toy_config("noisy", exploration="none"), TargetReach(), seed=0)
+    acted = np.stack([noisy.act(o) for o in obs])
+    noisy.online.values.train(True)  # the same noise draw: noise changes only after an update
+    with torch.no_grad():
+        expected = noisy.online.greedy(torch.as_tensor(obs))[0].numpy()
+    np.testing.assert_allclose(acted, expected, rtol=0, atol=1e-6)
+    mean_weights = np.stack([noisy.act(o, explore=False) for o in obs])
+    assert np.abs(acted - mean_weights).max() > 1e-3  # parameter noise is what explores
+
+
+@pytest.mark.parametrize("per_weights", [True, False])
+def test_per_weights_switch_applies_or_drops_the_importance_weights(per_weights):
+    config = toy_config("per", per_weights=per_weights, learning_starts=64, total_steps=64)
+    agent = RBFDQN(config, TargetReach(), seed=0).learn(64, progress_bar=False)
+    batches, weights = [], []
+    sample, losses = agent.buffer.sample, agent._losses
+    agent.buffer.sample = lambda *args: batches.append(sample(*args)) or batches[-1]
+    agent._losses = lambda *args: weights.append(args[-1]) or losses(*args)
+    before = agent.buffer.tree[np.arange(agent.buffer.size)].copy()
+    agent.update()
+    changed = agent.buffer.tree[np.arange(agent.buffer.size)] != before
+    assert changed.any() and set(np.flatnonzero(changed)) <= set(batches[0].indices)  # priorities still learn
+    if per_weights:  # the sampled batch's (N P(i))^-beta / max, as the loss's factors
+        assert float(batches[0].weights.min()) < 1.0
+        np.testing.assert_array_equal(weights[0].numpy(), batches[0].weights)
+    else:
+        assert weights == [None]  # sampled by priority, but every sample's loss counts alike
+
+
 @pytest.mark.parametrize(
     "env_cls,match",
     [

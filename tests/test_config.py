@@ -57,7 +57,7 @@ BAD_VALUES = [
     ("dueling_operator", "min", "one of ('max', 'mean', 'base_offset')"),
     ("td_loss", "l1", "one of ('mse', 'huber')"),
     ("quantile_reduction", "median", "one of ('sum', 'mean')"),
-    ("exploration", "boltzmann", "one of ('epsilon', 'gaussian')"),
+    ("exploration", "boltzmann", "one of ('epsilon', 'gaussian', 'none')"),
     ("learning_starts", -1, "a non-negative integer"),
     ("task", "", "a Gymnasium environment id"),
     ("kernel_block_elements", 0, "None or a positive integer"),
