@@ -10,7 +10,9 @@ P(A > B) per task and over tasks, with a stratified bootstrap interval. Writes S
 summary.csv, summary.md, comparison.csv (with --compare), and curves_TASK.png (mean and 95% band
 against environment steps and against training seconds). For a successive-halving search (a
 halving.csv in the folder) summary.md also gives each candidate's score at each rung, and
-halving_TASK.png draws every candidate's evaluations, the stopped ones included.
+halving_TASK.png draws every candidate's evaluations (mean over its seeds), the stopped ones
+included. Runs without a final evaluation (running, killed, failed) are listed apart with their last
+evaluation and left out of every statistic; a folder with none finished yet still gets that list.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ import numpy as np
 
 from .errors import RunDirectoryError
 from .plotting import plot_learning_curves
-from .run_dir import Run, read_json, read_run, read_text_csv, steps_to_threshold, write_csv
+from .run_dir import Run, read_csv, read_json, read_run, read_text_csv, steps_to_threshold, write_csv
 from .stats import mean_interval, probability_of_improvement_interval, stratified_interval
 
 SUMMARY_FIELDS = [
@@ -45,17 +47,18 @@ THRESHOLD_FIELDS = ["reached", "median_steps_to_threshold", "median_seconds_to_t
 def find_runs(folder: str | os.PathLike) -> list[tuple[Run, str]]:
     """(run, overrides label) for every finished run directory in folder (a sweep's runs/ or the
     folder itself)."""
+    runs = [(run, label) for run, label in _all_runs(folder) if run.final is not None]
+    if not runs:
+        raise RunDirectoryError(f"no finished run directories (with final_evaluation.json) under {folder}")
+    return runs
+
+
+def _all_runs(folder: str | os.PathLike) -> list[tuple[Run, str]]:
+    """(run, overrides label) for every run directory in folder, finished or not."""
     folder = Path(folder)
     root = folder / "runs" if (folder / "runs").is_dir() else folder
     labels = {row["name"]: row["overrides"] for row in read_text_csv(folder / "trials.csv")}
-    runs = []
-    for config in sorted(root.glob("*/config.json")):
-        run = read_run(config.parent)
-        if run.final is not None:
-            runs.append((run, labels.get(config.parent.name, "{}")))
-    if not runs:
-        raise RunDirectoryError(f"no finished run directories (with final_evaluation.json) under {root}")
-    return runs
+    return [(read_run(c.parent), labels.get(c.parent.name, "{}")) for c in sorted(root.glob("*/config.json"))]
 
 
 def _train_seconds(row: dict) -> float:
@@ -74,9 +77,19 @@ def build_report(
     grid = (read_json(folder / "sweep.json") or {}).get("grid", {})
     threshold = grid.get("threshold") if threshold is None else threshold
     compare = grid.get("compare") if compare is None else compare
+    every = _all_runs(folder)
+    if not every:
+        raise RunDirectoryError(f"no run directories (with config.json) under {folder}")
     groups: dict[tuple, list[Run]] = defaultdict(list)
-    for run, label in find_runs(folder):
-        groups[(run.config.task, run.config.variant, label)].append(run)
+    for run, label in every:
+        if run.final is not None:
+            groups[(run.config.task, run.config.variant, label)].append(run)
+    status = {row["name"]: row["status"] for row in read_text_csv(folder / "trials.csv")}
+    unfinished = [
+        (run, label, status.get(run.root.name, "unfinished"))
+        for run, label in every
+        if run.final is None and status.get(run.root.name) != "stopped"  # stopped: the halving table
+    ]
 
     rows = []
     for (task, variant, label), runs in groups.items():
@@ -115,16 +128,24 @@ def build_report(
     out.mkdir(exist_ok=True)
     fields = SUMMARY_FIELDS + (THRESHOLD_FIELDS if threshold is not None else [])
     write_csv(out / "summary.csv", fields, rows)
-    comparison = _compare(groups, compare, n_resamples) if compare else []
+    comparison = _compare(groups, compare, n_resamples) if compare and groups else []
     if comparison:
         write_csv(out / "comparison.csv", list(comparison[0]), comparison)
     figures = [_curves(task, groups, out, threshold) for task in dict.fromkeys(k[0] for k in groups)]
     text = _markdown(folder, rows, comparison, threshold, compare, figures)
+    if unfinished:
+        text += "\n" + _unfinished_markdown(unfinished)
     halving = read_text_csv(folder / "halving.csv")
     if halving:
         text += "\n" + _halving_markdown(halving, _halving_figures(folder, halving, out))
     (out / "summary.md").write_text(text)
-    return {"rows": rows, "comparison": comparison, "folder": out, "figures": figures}
+    return {
+        "rows": rows,
+        "comparison": comparison,
+        "folder": out,
+        "figures": figures,
+        "unfinished": [run.root.name for run, _, _ in unfinished],
+    }
 
 
 def _compare(groups: dict, compare: list[str], n_resamples: int) -> list[dict]:
@@ -189,6 +210,8 @@ def _curves(task: str, groups: dict, out: Path, threshold: float | None) -> Path
 
 def _markdown(folder, rows, comparison, threshold, compare, figures) -> str:
     lines = [f"# Report of {folder.name}", ""]
+    if not rows:
+        return "\n".join(lines + ["No run has finished yet: no final returns to report.", ""])
     lines.append(
         "Final return: each seed's final greedy evaluation; interquartile mean (IQM) with a bootstrap "
         "95% interval, and mean with a Student-t 95% interval."
@@ -236,6 +259,28 @@ def _markdown(folder, rows, comparison, threshold, compare, figures) -> str:
     return "\n".join(lines)
 
 
+def _unfinished_markdown(unfinished: list[tuple[Run, str, str]]) -> str:
+    lines = [
+        "## Unfinished runs",
+        "",
+        "Not in the statistics above: runs without a final evaluation (still running, killed, or "
+        "failed; trials.csv's status where the folder is a sweep), with their last evaluation.",
+        "",
+        "| run | status | last evaluated step | its mean return |",
+        "|---|---|---|---|",
+    ]
+    for run, _, state in unfinished:
+        last = run.evaluations[-1] if run.evaluations else None
+        cells = [
+            run.root.name,
+            state,
+            f"{last['step']:.0f}" if last else "-",
+            f"{last['mean_return']:.1f}" if last else "-",
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines + [""])
+
+
 def _halving_markdown(table: list[dict], figures: list[Path]) -> str:
     rungs = [k for k in table[0] if k.startswith("score_at_")]
     lines = [
@@ -259,28 +304,45 @@ def _halving_markdown(table: list[dict], figures: list[Path]) -> str:
 def _halving_figures(folder: Path, table: list[dict], out: Path) -> list[Path]:
     from matplotlib.figure import Figure
 
-    from .run_dir import read_csv
-
-    trials = {row["name"]: row for row in read_text_csv(folder / "trials.csv")}
     paths = []
     for task in dict.fromkeys(row["task"] for row in table):
         fig = Figure(figsize=(9, 5))
         ax = fig.subplots()
-        for name, trial in sorted(trials.items()):
-            rows = read_csv(folder / "runs" / name / "evaluations.csv")
-            if trial["task"] != task or not rows:
-                continue
-            label = f"{trial['variant']} {'' if trial['overrides'] == '{}' else trial['overrides']}"
-            style = ":" if trial["status"] == "stopped" else "-"
-            ax.plot([r["step"] for r in rows], [r["mean_return"] for r in rows], style, label=label)
+        for label, (steps, returns, stopped) in candidate_curves(folder, task).items():
+            ax.plot(steps, returns, ":" if stopped else "-", label=label)
         ax.set_xlabel("environment steps")
-        ax.set_ylabel("mean greedy return")
+        ax.set_ylabel("mean greedy return (mean over seeds)")
         ax.set_title(f"{task}: every candidate (dotted: stopped at a rung)")
         ax.legend(fontsize=6)
         fig.tight_layout()
         paths.append(out / f"halving_{task}.png")
         fig.savefig(paths[-1], dpi=110)
     return paths
+
+
+def candidate_curves(folder: str | os.PathLike, task: str) -> dict[str, tuple[np.ndarray, np.ndarray, bool]]:
+    """Each candidate of a sweep's task (variant and overrides, its seeds together): label ->
+    (steps, mean evaluation return over its seeds at the steps all of them reached, stopped at a
+    rung or not)."""
+    folder = Path(folder)
+    candidates: dict[tuple, list[dict]] = defaultdict(list)
+    for trial in read_text_csv(folder / "trials.csv"):
+        if trial["task"] == task:
+            candidates[(trial["variant"], trial["overrides"])].append(trial)
+    curves = {}
+    for (variant, overrides), group in sorted(candidates.items()):
+        rows = [read_csv(folder / "runs" / t["name"] / "evaluations.csv") for t in group]
+        rows = [r for r in rows if r]
+        if not rows:
+            continue
+        k = min(len(r) for r in rows)  # the evaluations every seed reached (one grid of steps)
+        label = f"{variant} {'' if overrides == '{}' else overrides}".strip()
+        curves[label] = (
+            np.array([r["step"] for r in rows[0][:k]]),
+            np.mean([[r["mean_return"] for r in seed[:k]] for seed in rows], axis=0),
+            all(t["status"] == "stopped" for t in group),
+        )
+    return curves
 
 
 def _num(value) -> str:

@@ -379,3 +379,65 @@ def test_successive_halving_stops_the_worse_candidates_at_the_rung(tmp_path):
     # resuming the finished search runs nothing and keeps the table
     again = {r["name"]: r["status"] for r in run_sweep(sweep, folder, resume=True)}
     assert again == {n: r["status"] for n, r in rows.items()}
+
+
+def _fake_trial(folder, name, returns, status, overrides="{}", final=None):
+    """A run directory written by hand (config, evaluations at 100, 200, ...; a final evaluation
+    when final is given) and its trials.csv row."""
+    run = folder / "runs" / name
+    run.mkdir(parents=True)
+    config = preset("Pendulum-v1", "vanilla", "quick")
+    (run / "config.json").write_text(json.dumps(config.to_dict()))
+    with open(run / "evaluations.csv", "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["step", "wall_seconds", "train_seconds", "mean_return"])
+        writer.writerows([[100 * (i + 1), i + 1, i + 0.5, r] for i, r in enumerate(returns)])
+    if final is not None:
+        (run / "final_evaluation.json").write_text(json.dumps({"final_mean_return": final}))
+    return dict(name=name, task="Pendulum-v1", variant="vanilla", overrides=overrides, status=status)
+
+
+def _write_trials(folder, rows):
+    with open(folder / "trials.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def test_candidate_curves_average_each_candidates_seeds_on_their_common_steps(tmp_path):
+    from rbf_tutorial.report import candidate_curves
+
+    rows = [
+        _fake_trial(tmp_path, "a0", [-900.0, -500.0, -300.0], "finished", '{"lr": 0.001}'),
+        _fake_trial(tmp_path, "a1", [-700.0, -100.0], "running", '{"lr": 0.001}'),
+        _fake_trial(tmp_path, "b0", [-1200.0], "stopped"),
+    ]
+    _write_trials(tmp_path, rows)
+    curves = candidate_curves(tmp_path, "Pendulum-v1")
+    assert set(curves) == {'vanilla {"lr": 0.001}', "vanilla"}
+    steps, returns, stopped = curves['vanilla {"lr": 0.001}']
+    assert steps.tolist() == [100, 200] and returns.tolist() == [-800.0, -300.0] and not stopped
+    steps, returns, stopped = curves["vanilla"]
+    assert steps.tolist() == [100] and returns.tolist() == [-1200.0] and stopped
+
+
+def test_a_report_lists_unfinished_runs_apart_and_works_before_any_run_finished(tmp_path):
+    rows = [
+        _fake_trial(tmp_path, "killed", [-900.0, -600.0], "error"),
+        _fake_trial(tmp_path, "stop", [-1e3], "stopped"),
+    ]
+    _write_trials(tmp_path, rows)
+    report = build_report(tmp_path)
+    text = (tmp_path / "report" / "summary.md").read_text()
+    assert report["rows"] == [] and report["unfinished"] == ["killed"]  # stopped: the halving table's
+    assert "No run has finished yet" in text and "| killed | error | 200 | -600.0 |" in text
+    rows.append(_fake_trial(tmp_path, "done", [-400.0, -200.0], "finished", final=-180.0))
+    _write_trials(tmp_path, rows)
+    report = build_report(tmp_path)
+    assert [(r["seeds"], r["final_mean"]) for r in report["rows"]] == [(1, -180.0)]
+    assert (
+        report["unfinished"] == ["killed"]
+        and "## Unfinished runs" in (tmp_path / "report" / "summary.md").read_text()
+    )
+    with pytest.raises(RunDirectoryError, match="no run directories"):
+        build_report(tmp_path / "runs" / "missing")
