@@ -507,14 +507,21 @@ def _write_trials(folder: Path, trials: list[Trial], errors: dict, stopped: dict
     return rows
 
 
+OUTPUT_FIELDS = ("video", "diagnostics", "threshold", "compare")
+"""Sweep fields that change what is written or reported, never a trial's numbers: a resumed sweep
+may change them (a video or diagnostics.csv then covers the part of a run made after the change)."""
+
+
 def _same_grid(saved: dict | None, grid: dict) -> bool:
-    """Whether a sweep.json's grid is this grid (fields added since it was written at defaults)."""
+    """Whether a sweep.json's grid is this grid (fields added since it was written at defaults; the
+    OUTPUT_FIELDS aside)."""
     if saved is None:
         return False
     try:
-        return Sweep.from_dict(saved).to_dict() == grid
+        saved = Sweep.from_dict(saved).to_dict()
     except ConfigError:
         return False
+    return all(saved[k] == grid[k] for k in grid if k not in OUTPUT_FIELDS)
 
 
 def _reached(folder: Path, trial: Trial, rung: int | None) -> bool:

@@ -239,6 +239,20 @@ def test_a_sweep_folder_of_another_grid_or_without_resume_is_refused(tmp_path):
         run_sweep(Sweep(**dict(GRID, seeds=[0, 1, 2])), folder, resume=True)
 
 
+def test_a_resumed_sweep_may_change_what_it_writes_but_not_what_it_runs():
+    from rbf_tutorial.sweep import _same_grid
+
+    saved = Sweep(**GRID).to_dict()
+    for outputs in (
+        dict(diagnostics=True),
+        dict(video=True),
+        dict(threshold=-200.0, compare=["rainbow", "vanilla"]),
+    ):
+        assert _same_grid(saved, Sweep(**GRID, **outputs).to_dict())
+    for runs in (dict(final_episodes=7), dict(steps=300), dict(overrides={"lr": [1e-3]})):
+        assert not _same_grid(saved, Sweep(**GRID, **runs).to_dict())
+
+
 def test_cli_errors_are_one_line(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text('tasks = ["Pendulum-v1"]\nvariants = ["vanilla"\n')
