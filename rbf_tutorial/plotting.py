@@ -1,4 +1,4 @@
-"""Plots of learning curves: mean and a 95% confidence band over seeds.
+"""Plots of learning curves: mean (or interquartile mean) and a 95% confidence band over seeds.
 
 Curves are arrays [K, 2] of (step, mean greedy return); `run_dir.load_curves` reads them from run
 directories. Nothing here reads or writes run files except the PNG it is asked to save.
@@ -28,10 +28,39 @@ def mean_and_ci(curves: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.nd
     return steps, mean, half
 
 
+def iqm_and_ci(
+    curves: list[np.ndarray], n_resamples: int = 2000, seed: int = 0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """curves: [K_i, 2] arrays of (step, return) -> (steps, IQM, low, high) on common steps: at each
+    step the interquartile mean over seeds with a bootstrap 95% percentile interval over seeds
+    (`stats.stratified_interval`, one stratum), as Agarwal et al. (2021) draw them."""
+    from .stats import stratified_interval
+
+    length = min(len(c) for c in curves)
+    steps = curves[0][:length, 0]
+    values = np.stack([c[:length, 1] for c in curves])  # [seeds, K]
+    intervals = [stratified_interval(values[:, k], n_resamples=n_resamples, seed=seed) for k in range(length)]
+    return (
+        steps,
+        np.array([i.value for i in intervals]),
+        np.array([i.low for i in intervals]),
+        np.array([i.high for i in intervals]),
+    )
+
+
 def plot_learning_curves(
-    curves: dict[str, list[np.ndarray]], title: str = "", ax=None, threshold: float | None = None
+    curves: dict[str, list[np.ndarray]],
+    title: str = "",
+    ax=None,
+    threshold: float | None = None,
+    center: str = "mean",
 ):
-    """curves: label -> one [K, 2] array of (step, return) per seed. Returns the matplotlib Axes."""
+    """curves: label -> one [K, 2] array of (step, return) per seed. Returns the matplotlib Axes.
+
+    center: 'mean' (band: Student-t 95% interval) or 'iqm' (interquartile mean, band: bootstrap 95%
+    interval over seeds)."""
+    if center not in ("mean", "iqm"):
+        raise ValueError(f"center must be 'mean' or 'iqm', got {center!r}")
     if ax is None:
         import matplotlib.pyplot as plt
 
@@ -41,13 +70,17 @@ def plot_learning_curves(
         seeds = [c for c in seeds if len(c)]
         if not seeds:
             continue
-        steps, mean, half = mean_and_ci(seeds)
-        ax.plot(steps, mean, label=f"{label} ({len(seeds)} seed{'s' if len(seeds) > 1 else ''})")
-        ax.fill_between(steps, mean - half, mean + half, alpha=0.25)
+        if center == "iqm":
+            steps, middle, low, high = iqm_and_ci(seeds)
+        else:
+            steps, middle, half = mean_and_ci(seeds)
+            low, high = middle - half, middle + half
+        ax.plot(steps, middle, label=f"{label} ({len(seeds)} seed{'s' if len(seeds) > 1 else ''})")
+        ax.fill_between(steps, low, high, alpha=0.25)
     if threshold is not None:
         ax.axhline(threshold, color="grey", ls="--", lw=1, label=f"{threshold:g}")
     ax.set_xlabel("environment steps")
-    ax.set_ylabel("mean greedy evaluation return")
+    ax.set_ylabel(("IQM over seeds of the " if center == "iqm" else "") + "mean greedy evaluation return")
     ax.set_title(title)
     ax.legend()
     ax.grid(alpha=0.3)

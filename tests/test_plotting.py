@@ -22,3 +22,24 @@ def test_learning_curve_png_leaves_the_backend_alone(tmp_path):
     path = save_learning_curve(load_evaluations(tmp_path), tmp_path / "curve.png", title="t")
     assert matplotlib.get_backend() == backend
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_iqm_and_ci_against_a_hand_bootstrap():
+    from rbf_tutorial.plotting import iqm_and_ci
+
+    rng = np.random.default_rng(3)
+    returns = rng.normal(size=(8, 4))  # 8 seeds, 4 evaluations
+    curves = [np.stack([[100.0, 200, 300, 400], r], 1) for r in returns]
+    steps, middle, low, high = iqm_and_ci(curves, n_resamples=4000)
+    np.testing.assert_array_equal(steps, [100, 200, 300, 400])
+    # the IQM of 8 seeds: the mean of the middle 4 (sorted positions 2 to 5)
+    np.testing.assert_allclose(middle, np.sort(returns, 0)[2:6].mean(0), rtol=1e-12)
+    # a hand-written percentile bootstrap of the IQM over seeds, in a loop
+    for k in range(4):
+        draws = rng.integers(0, 8, size=(4000, 8))
+        boot = [np.sort(returns[d, k])[2:6].mean() for d in draws]
+        assert abs(low[k] - np.percentile(boot, 2.5)) < 0.1 and abs(high[k] - np.percentile(boot, 97.5)) < 0.1
+        assert low[k] <= middle[k] <= high[k]
+    same = [np.array([[1.0, 5.0], [2.0, 6.0]])] * 3  # identical seeds: no spread
+    _, middle, low, high = iqm_and_ci(same)
+    np.testing.assert_allclose([middle, low, high], [[5.0, 6.0]] * 3)
