@@ -155,8 +155,8 @@ def _compare(groups: dict, compare: list[str], n_resamples: int) -> list[dict]:
         if variant in compare and label == "{}":
             by_task[task][variant] = [r.final["final_mean_return"] for r in runs]
     tasks = [t for t, v in by_task.items() if a_name in v and b_name in v]
-    if not tasks:
-        raise RunDirectoryError(f"no task has finished runs of both {a_name!r} and {b_name!r} to compare")
+    if not tasks:  # a sweep still running: the summary says so (_markdown)
+        return []
     rows = []
     for task in [*tasks, "all tasks"]:
         chosen = tasks if task == "all tasks" else [task]
@@ -243,6 +243,8 @@ def _markdown(folder, rows, comparison, threshold, compare, figures) -> str:
                 _num(r["median_seconds_to_threshold"]),
             ]
         lines.append("| " + " | ".join(cells) + " |")
+    if compare and not comparison:
+        lines += ["", f"No task has finished runs of both {compare[0]} and {compare[1]} yet: no comparison."]
     if comparison:
         a, b = compare
         lines += [

@@ -1,5 +1,6 @@
 import matplotlib
 import numpy as np
+import pytest
 
 from rbf_tutorial.plotting import mean_and_ci, save_learning_curve
 from rbf_tutorial.run_dir import EVAL_FIELDS, load_evaluations, write_csv
@@ -43,3 +44,19 @@ def test_iqm_and_ci_against_a_hand_bootstrap():
     same = [np.array([[1.0, 5.0], [2.0, 6.0]])] * 3  # identical seeds: no spread
     _, middle, low, high = iqm_and_ci(same)
     np.testing.assert_allclose([middle, low, high], [[5.0, 6.0]] * 3)
+
+
+def test_plot_learning_curves_draws_the_iqm_band_and_refuses_other_centers():
+    from matplotlib.figure import Figure
+
+    from rbf_tutorial.plotting import iqm_and_ci, plot_learning_curves
+
+    curves = [np.array([[1.0, r], [2.0, 2 * r]]) for r in (1.0, 2.0, 3.0, 10.0)]
+    ax = plot_learning_curves({"a": curves}, ax=Figure().subplots(), center="iqm")
+    _, middle, low, high = iqm_and_ci(curves)
+    np.testing.assert_allclose(ax.lines[0].get_ydata(), middle)  # IQM of (1, 2, 3, 10): 2.5
+    np.testing.assert_allclose(middle, [2.5, 5.0])
+    band = ax.collections[0].get_paths()[0].vertices[:, 1]
+    assert np.isclose(band.min(), low.min()) and np.isclose(band.max(), high.max())
+    with pytest.raises(ValueError, match="center must be 'mean' or 'iqm'"):
+        plot_learning_curves({"a": curves}, ax=Figure().subplots(), center="median")

@@ -423,7 +423,7 @@ def test_candidate_curves_average_each_candidates_seeds_on_their_common_steps(tm
 
     rows = [
         _fake_trial(tmp_path, "a0", [-900.0, -500.0, -300.0], "finished", '{"lr": 0.001}'),
-        _fake_trial(tmp_path, "a1", [-700.0, -100.0], "running", '{"lr": 0.001}'),
+        _fake_trial(tmp_path, "a1", [-700.0, -100.0], "unfinished", '{"lr": 0.001}'),
         _fake_trial(tmp_path, "b0", [-1200.0], "stopped"),
     ]
     _write_trials(tmp_path, rows)
@@ -437,14 +437,14 @@ def test_candidate_curves_average_each_candidates_seeds_on_their_common_steps(tm
 
 def test_a_report_lists_unfinished_runs_apart_and_works_before_any_run_finished(tmp_path):
     rows = [
-        _fake_trial(tmp_path, "killed", [-900.0, -600.0], "error"),
+        _fake_trial(tmp_path, "killed", [-900.0, -600.0], "errored"),
         _fake_trial(tmp_path, "stop", [-1e3], "stopped"),
     ]
     _write_trials(tmp_path, rows)
     report = build_report(tmp_path)
     text = (tmp_path / "report" / "summary.md").read_text()
     assert report["rows"] == [] and report["unfinished"] == ["killed"]  # stopped: the halving table's
-    assert "No run has finished yet" in text and "| killed | error | 200 | -600.0 |" in text
+    assert "No run has finished yet" in text and "| killed | errored | 200 | -600.0 |" in text
     rows.append(_fake_trial(tmp_path, "done", [-400.0, -200.0], "finished", final=-180.0))
     _write_trials(tmp_path, rows)
     report = build_report(tmp_path)
@@ -453,5 +453,14 @@ def test_a_report_lists_unfinished_runs_apart_and_works_before_any_run_finished(
         report["unfinished"] == ["killed"]
         and "## Unfinished runs" in (tmp_path / "report" / "summary.md").read_text()
     )
+    # a comparison whose second variant has not finished yet is left out, and the summary says so
+    report = build_report(tmp_path, compare=["rainbow", "vanilla"])
+    text = (tmp_path / "report" / "summary.md").read_text()
+    assert report["comparison"] == [] and "No task has finished runs of both rainbow and vanilla yet" in text
+    # a plain folder of run directories (no trials.csv): every run without a final one is unfinished
+    (tmp_path / "trials.csv").unlink()
+    report = build_report(tmp_path)
+    assert report["unfinished"] == ["killed", "stop"]
+    assert "| stop | unfinished | 100 | -1000.0 |" in (tmp_path / "report" / "summary.md").read_text()
     with pytest.raises(RunDirectoryError, match="no run directories"):
         build_report(tmp_path / "runs" / "missing")
