@@ -151,7 +151,11 @@ def _parser() -> argparse.ArgumentParser:
         metavar="KEY=VALUE[,VALUE]",
         help="a Config field and the values to try (JSON values; commas separate them); repeatable",
     )
-    sweep.add_argument("--resume", action="store_true", help="finish the sweep in --out (same grid)")
+    sweep.add_argument(
+        "--resume",
+        action="store_true",
+        help="finish the sweep in --out (same grid; video, diagnostics, threshold and compare may change)",
+    )
     sweep.add_argument(
         "--cpus-per-trial", type=_positive_int, default=1, help="CPUs and torch threads per trial"
     )

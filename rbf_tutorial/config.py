@@ -95,7 +95,8 @@ class Config:
     exploration: str = "epsilon"
     """'epsilon': eps = min(1, (step / steps_per_episode) ** (-1 / epsilon_exponent));
     'gaussian': greedy action plus N(0, gaussian_sigma) noise, clipped to the bounds;
-    'none': the greedy action (of the noisy weights with noisy=True: parameter noise alone explores)."""
+    'none': the greedy action (of the noisy weights with noisy=True: parameter noise alone explores;
+    it is redrawn after each update, so one draw acts until learning_starts)."""
     epsilon_exponent: float = 2.75
     """Exponent of the epsilon schedule."""
     epsilon_count: str = "steps"

@@ -18,7 +18,8 @@ Every trial is a normal training run (`RBFDQN.learn` with a run directory) under
 Tune only places trials on CPUs (one CPU and one torch thread per trial by default, so a 2-core
 machine runs two side by side) and reports which ones failed. The sweep folder:
 
-    sweep.json     the grid, the command, package versions (a resumed sweep must have the same grid)
+    sweep.json     the grid, the command, package versions (a resumed sweep must have the same grid,
+                   but for its outputs: video, diagnostics, threshold, compare)
     trials.csv     one row per trial: its run directory, status (finished, errored, unfinished, or
                    stopped at a rung by successive halving), error
     halving.csv    with rungs: each candidate's score at each rung it reached, and where it stopped
@@ -466,9 +467,13 @@ def run_sweep(
         )
     grid = sweep.to_dict()
     if record is not None and _same_grid(record.get("grid"), grid) is False:
+        saved = record.get("grid") or {}
+        differ = {
+            k: (saved.get(k), grid[k]) for k in grid if k not in OUTPUT_FIELDS and saved.get(k) != grid[k]
+        }
         raise RunDirectoryError(
-            f"{folder} holds a sweep of another grid ({record.get('grid')}); resume it with its own "
-            "grid, or run this grid in another folder"
+            f"{folder} holds a sweep of another grid (saved -> now: {differ or saved}); resume it with "
+            "its own grid, or run this grid in another folder"
         )
     folder.mkdir(parents=True, exist_ok=True)
     invocation = {
@@ -509,7 +514,8 @@ def _write_trials(folder: Path, trials: list[Trial], errors: dict, stopped: dict
 
 OUTPUT_FIELDS = ("video", "diagnostics", "threshold", "compare")
 """Sweep fields that change what is written or reported, never a trial's numbers: a resumed sweep
-may change them (a video or diagnostics.csv then covers the part of a run made after the change)."""
+may change them (diagnostics.csv then starts where the run resumed; runs finished before the change
+get no video). sweep.json keeps the grid of the latest invocation."""
 
 
 def _same_grid(saved: dict | None, grid: dict) -> bool:

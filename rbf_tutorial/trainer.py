@@ -88,7 +88,7 @@ def train(
             # ALGO LOGIC: one environment step, then the gradient updates
             if obs is None:
                 obs, _ = env.reset(seed=agent.begin_episode())
-            action = agent.act(obs)  # epsilon-greedy (or Gaussian), noisy weights if config.noisy
+            action = agent.act(obs)  # epsilon-greedy, Gaussian or greedy; noisy weights if config.noisy
             next_obs, reward, terminated, truncated, _ = env.step(action)
             agent.observe(obs, action, reward, next_obs, terminated, truncated)
             obs = next_obs
