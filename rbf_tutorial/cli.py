@@ -212,7 +212,8 @@ def _parser() -> argparse.ArgumentParser:
         "--max-missing",
         type=float,
         default=0.01,
-        help="leave out steps whose Monte-Carlo return misses more than this share (default 0.01)",
+        help="the share of its weight a compared Monte-Carlo return may miss: the greedy episodes play "
+        "on past the time limit until gamma^steps falls below it (default 0.01)",
     )
     diagnose.add_argument("--out", default=None, help="a CSV file for the rows")
     diagnose.add_argument("--device", default="auto")

@@ -12,10 +12,11 @@ parameters):
 - **value estimates**: Q(s_t, a_t) of the greedy action along a few greedy episodes against the
   discounted Monte-Carlo return G_t = sum_k gamma^k r_{t+k} actually collected from there
   (`value_vs_returns`). Q above G is overestimation; a Q that runs away before a collapse is
-  divergence. Where an episode was cut by its time limit, the steps whose return misses more than
-  `max_missing` of its weight (gamma^steps left > max_missing: by default 1%, the last 458 steps at
-  gamma 0.99) are left out; on tasks with short time limits (Pendulum's 200 steps) pass a larger
-  max_missing (0.15 keeps the first 12 steps), or no step is kept.
+  divergence. The agent bootstraps through time limits, so its Q estimates the return without one:
+  the greedy episodes are played on past the task's time limit for the `horizon` steps after which
+  gamma^steps falls below `max_missing` (1% by default: 459 steps at gamma 0.99), and every step
+  within the time limit is compared with a return that misses at most that share of its weight.
+  The episode returns and lengths, the centroids and the actions are those within the limit.
 - **centroids and actions**: how far the N centroids a_i(s) spread over the action box at the
   visited states (per-dimension standard deviation over centroids, in units of half the range; 0.58
   for uniform spread), the share of centroid coordinates and of greedy action coordinates on a bound
@@ -31,8 +32,10 @@ import math
 import os
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import torch
+from gymnasium.wrappers import TimeLimit
 
 from .agent import Agent
 from .errors import ConfigError
@@ -44,6 +47,7 @@ __all__ = [
     "centroid_stats",
     "discounted_returns",
     "greedy_episodes",
+    "horizon",
     "measure",
     "update_stats",
     "value_vs_returns",
@@ -52,7 +56,7 @@ __all__ = [
 BOUND_TOLERANCE = 0.01
 """A coordinate within this fraction of the action range from a bound counts as on the bound."""
 MAX_MISSING = 0.01
-"""Steps of a time-limited episode whose Monte-Carlo return misses more than this share are dropped."""
+"""The largest share of its weight a compared Monte-Carlo return may miss (see `horizon`)."""
 
 DIAGNOSTIC_FIELDS = [
     "step",
@@ -89,16 +93,39 @@ def discounted_returns(rewards: np.ndarray, gamma: float) -> np.ndarray:
     return out
 
 
-def greedy_episodes(agent: Agent, n_episodes: int = 5, seed: int | None = None) -> list[dict]:
+def horizon(gamma: float, max_missing: float = MAX_MISSING) -> int:
+    """The fewest steps h with gamma^h <= max_missing: a discounted return summed over h steps misses
+    at most max_missing of its weight (459 at gamma 0.99 and 1%)."""
+    if not 0 < max_missing < 1:
+        raise ConfigError(f"max_missing must be a fraction between 0 and 1, got {max_missing!r}")
+    return math.ceil(math.log(max_missing) / math.log(gamma)) if 0 < gamma < 1 else 0
+
+
+def _time_limits(env) -> list[TimeLimit]:
+    found = []
+    while isinstance(env, gym.Wrapper):
+        if isinstance(env, TimeLimit):
+            found.append(env)
+        env = env.env
+    return found
+
+
+def greedy_episodes(
+    agent: Agent, n_episodes: int = 5, seed: int | None = None, past_limit: int = 0
+) -> list[dict]:
     """n greedy episodes (mean weights, no dropout), one environment each; per episode the arrays
     obs [T, obs_dim], actions [T, A], rewards [T], q [T] (the online network's Q of the greedy action,
-    its mean over quantiles when distributional) and `terminated` (False: cut by the time limit).
+    its mean over quantiles when distributional), `terminated` (False: cut by a time limit) and
+    `length`, the steps within the task's time limit (the episode `agent.evaluate` plays).
 
     seed: of the first episode (episode i uses seed + i); default the evaluation seeds of
-    `agent.evaluate`, 10_000 + 1_000 * agent seed.
+    `agent.evaluate`, 10_000 + 1_000 * agent seed. past_limit: steps to play on past the time
+    limit of the environment's TimeLimit wrapper (T then runs up to length + past_limit).
     """
     if not isinstance(n_episodes, int) or n_episodes <= 0:
         raise ConfigError(f"n_episodes must be a positive integer, got {n_episodes!r}")
+    if not isinstance(past_limit, int) or past_limit < 0:
+        raise ConfigError(f"past_limit must be a non-negative integer, got {past_limit!r}")
     seed = (10_000 + 1_000 * (agent.seed or 0)) if seed is None else seed
     episodes = []
     online = agent.online
@@ -108,6 +135,10 @@ def greedy_episodes(agent: Agent, n_episodes: int = 5, seed: int | None = None) 
     try:
         for i in range(n_episodes):
             env = agent.make_eval_env(1)
+            limits = _time_limits(env.envs[0])
+            limit = min((w._max_episode_steps for w in limits), default=None)  # gymnasium's own field
+            for w in limits:
+                w._max_episode_steps += past_limit
             obs, _ = env.reset(seed=[seed + i])
             record = {"obs": [], "actions": [], "rewards": [], "q": []}
             while True:
@@ -126,6 +157,8 @@ def greedy_episodes(agent: Agent, n_episodes: int = 5, seed: int | None = None) 
             env.close()
             episode = {k: np.asarray(v) for k, v in record.items()}
             episode["terminated"] = bool(terminated[0])
+            steps = len(record["rewards"])
+            episode["length"] = steps if limit is None else min(steps, limit)
             episodes.append(episode)
     finally:
         online.locations.train(modes[0])
@@ -136,20 +169,20 @@ def greedy_episodes(agent: Agent, n_episodes: int = 5, seed: int | None = None) 
 def value_vs_returns(episodes: list[dict], gamma: float, max_missing: float = MAX_MISSING) -> dict:
     """The online Q of the greedy actions against the discounted returns actually collected.
 
-    Steps of time-limited episodes whose return misses more than max_missing of its weight (the
-    rewards past the limit) are left out; nan where no step is left.
+    Steps within each episode's `length` (all of it when absent) are compared; of an episode cut by
+    a time limit, the steps whose return misses more than max_missing of its weight (the rewards past
+    the cut) are left out; nan where no step is left.
 
     Returns q_mean, mc_return_mean, q_bias (mean of Q - G over the kept steps), q_relative_bias
     (q_bias / mean |G|), q_start and mc_return_start (at each episode's first state, averaged).
     """
-    if not 0 < max_missing < 1:
-        raise ConfigError(f"max_missing must be a fraction between 0 and 1, got {max_missing!r}")
-    horizon = math.ceil(math.log(max_missing) / math.log(gamma)) if 0 < gamma < 1 else 0
+    steps = horizon(gamma, max_missing)
     qs, gs, q0, g0 = [], [], [], []
     for episode in episodes:
         g = discounted_returns(episode["rewards"], gamma)
-        # step t misses gamma^(T - t) of its return: kept while T - t >= horizon
-        keep = len(g) if episode["terminated"] else max(len(g) - horizon + 1, 0)
+        # step t misses gamma^(T - t) of its return: kept while T - t >= steps
+        keep = len(g) if episode["terminated"] else max(len(g) - steps + 1, 0)
+        keep = min(keep, episode.get("length", len(g)))
         qs.append(episode["q"][:keep])
         gs.append(g[:keep])
         if keep:
@@ -254,14 +287,14 @@ def measure(
 ) -> dict:
     """One row of DIAGNOSTIC_FIELDS for the agent as it is now (the update's quantities are nan
     while its replay buffer is empty, as after RBFDQN.load without the buffer)."""
-    played = greedy_episodes(agent, episodes)
-    obs = np.concatenate([e["obs"] for e in played])
-    actions = np.concatenate([e["actions"] for e in played])
+    played = greedy_episodes(agent, episodes, past_limit=horizon(agent.config.gamma, max_missing))
+    obs = np.concatenate([e["obs"][: e["length"]] for e in played])
+    actions = np.concatenate([e["actions"][: e["length"]] for e in played])
     out = {
         "step": agent.num_timesteps,
         "episodes": episodes,
-        "mean_return": float(np.mean([e["rewards"].sum() for e in played])),
-        "mean_length": float(np.mean([len(e["rewards"]) for e in played])),
+        "mean_return": float(np.mean([e["rewards"][: e["length"]].sum() for e in played])),
+        "mean_length": float(np.mean([e["length"] for e in played])),
     }
     out |= value_vs_returns(played, agent.config.gamma, max_missing)
     out |= centroid_stats(agent, obs, actions)

@@ -47,18 +47,23 @@ THRESHOLD_FIELDS = ["reached", "median_steps_to_threshold", "median_seconds_to_t
 def find_runs(folder: str | os.PathLike) -> list[tuple[Run, str]]:
     """(run, overrides label) for every finished run directory in folder (a sweep's runs/ or the
     folder itself)."""
-    runs = [(run, label) for run, label in _all_runs(folder) if run.final is not None]
+    runs = [(run, label) for run, label, _ in _all_runs(folder) if run.final is not None]
     if not runs:
         raise RunDirectoryError(f"no finished run directories (with final_evaluation.json) under {folder}")
     return runs
 
 
-def _all_runs(folder: str | os.PathLike) -> list[tuple[Run, str]]:
-    """(run, overrides label) for every run directory in folder, finished or not."""
+def _all_runs(folder: str | os.PathLike) -> list[tuple[Run, str, str | None]]:
+    """(run, overrides label, trials.csv status or None) for every run directory in folder, finished
+    or not."""
     folder = Path(folder)
     root = folder / "runs" if (folder / "runs").is_dir() else folder
-    labels = {row["name"]: row["overrides"] for row in read_text_csv(folder / "trials.csv")}
-    return [(read_run(c.parent), labels.get(c.parent.name, "{}")) for c in sorted(root.glob("*/config.json"))]
+    trials = {row["name"]: row for row in read_text_csv(folder / "trials.csv")}
+    runs = []
+    for config in sorted(root.glob("*/config.json")):
+        trial = trials.get(config.parent.name, {})
+        runs.append((read_run(config.parent), trial.get("overrides", "{}"), trial.get("status")))
+    return runs
 
 
 def _train_seconds(row: dict) -> float:
@@ -81,14 +86,13 @@ def build_report(
     if not every:
         raise RunDirectoryError(f"no run directories (with config.json) under {folder}")
     groups: dict[tuple, list[Run]] = defaultdict(list)
-    for run, label in every:
+    for run, label, _ in every:
         if run.final is not None:
             groups[(run.config.task, run.config.variant, label)].append(run)
-    status = {row["name"]: row["status"] for row in read_text_csv(folder / "trials.csv")}
     unfinished = [
-        (run, label, status.get(run.root.name, "unfinished"))
-        for run, label in every
-        if run.final is None and status.get(run.root.name) != "stopped"  # stopped: the halving table
+        (run, label, status or "unfinished")
+        for run, label, status in every
+        if run.final is None and status != "stopped"  # stopped: the halving table
     ]
 
     rows = []

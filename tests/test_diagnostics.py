@@ -8,12 +8,15 @@ import pytest
 import torch
 from toy_envs import TargetReach, toy_config
 
-from rbf_tutorial import RBFDQN, ConfigError, Diagnostics
+from rbf_tutorial import RBFDQN, ConfigError, Diagnostics, preset
 from rbf_tutorial.diagnostics import (
     DIAGNOSTIC_FIELDS,
+    MAX_MISSING,
     centroid_stats,
     discounted_returns,
     greedy_episodes,
+    horizon,
+    measure,
     update_stats,
     value_vs_returns,
 )
@@ -68,6 +71,29 @@ def test_greedy_episodes_record_the_greedy_q_and_the_evaluation_returns(trained)
         obs = torch.as_tensor(e["obs"], dtype=torch.float32)
         q = trained.online.q(obs, torch.as_tensor(e["actions"]).unsqueeze(1)).squeeze(1).mean(-1)
     np.testing.assert_allclose(e["q"], q.numpy(), rtol=1e-4, atol=1e-5)  # Q of the action taken
+
+
+def test_episodes_are_played_past_the_time_limit_and_compared_within_it():
+    # Pendulum's 200 steps are shorter than the 459-step horizon at gamma 0.99: without playing on
+    # past the limit no step would have a return missing less than 1% of its weight
+    agent = RBFDQN(preset("Pendulum-v1", "vanilla", "quick"), seed=3)
+    gamma, extra = agent.config.gamma, horizon(agent.config.gamma)
+    assert extra == 459 and gamma**extra <= MAX_MISSING < gamma ** (extra - 1)
+    episodes = greedy_episodes(agent, 2, past_limit=extra)
+    assert [len(e["rewards"]) for e in episodes] == [200 + extra] * 2
+    assert [e["length"] for e in episodes] == [200, 200] and not episodes[0]["terminated"]
+    # within the limit they are the episodes `evaluate` plays
+    np.testing.assert_allclose([e["rewards"][:200].sum() for e in episodes], agent.evaluate(2), rtol=1e-5)
+    out = value_vs_returns(episodes, gamma)
+    g = [[sum(gamma**k * e["rewards"][t + k] for k in range(len(e["rewards"]) - t)) for t in range(200)]
+         for e in episodes]  # fmt: skip
+    q = np.concatenate([e["q"][:200] for e in episodes])
+    assert out["mc_return_mean"] == pytest.approx(np.mean(g), rel=1e-9)
+    assert out["q_bias"] == pytest.approx(np.mean(q - np.concatenate(g)), rel=1e-9)
+    assert out["mc_return_start"] == pytest.approx((g[0][0] + g[1][0]) / 2, rel=1e-9)
+    row = measure(agent, episodes=2)
+    assert row["mean_length"] == 200 and math.isfinite(row["q_start"])
+    assert row["mean_return"] == pytest.approx(agent.evaluate(2).mean(), rel=1e-5)
 
 
 def test_centroid_stats_against_numpy(trained):
@@ -156,3 +182,5 @@ def test_bad_arguments_name_what_is_accepted(trained):
         Diagnostics(max_missing=0.0)
     with pytest.raises(ConfigError, match="n_episodes must be a positive integer"):
         greedy_episodes(trained, 0)
+    with pytest.raises(ConfigError, match="past_limit must be a non-negative integer"):
+        greedy_episodes(trained, 1, past_limit=-1)
