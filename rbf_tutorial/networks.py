@@ -73,9 +73,9 @@ class NoisyLinear(nn.Module):
 
     @torch.no_grad()
     def reset_noise(self) -> None:
-        """Draw fresh factorised noise, on the device the layer lives on."""
-        self.epsilon_in.copy_(self._scaled(torch.randn(self.in_features, device=self.epsilon_in.device)))
-        self.epsilon_out.copy_(self._scaled(torch.randn(self.out_features, device=self.epsilon_out.device)))
+        """Draw fresh factorised noise, on the device and in the dtype of the layer."""
+        for epsilon in (self.epsilon_in, self.epsilon_out):
+            epsilon.copy_(self._scaled(torch.randn(len(epsilon), device=epsilon.device, dtype=epsilon.dtype)))
 
     def weight_and_bias(self) -> tuple[Tensor, Tensor]:
         """The effective weight [out, in] and bias [out]: noisy in train mode, the mean in eval."""

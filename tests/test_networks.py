@@ -96,6 +96,16 @@ def test_noisy_linear_effective_weight_formula():
     assert abs(float(layer.epsilon_in.abs().pow(2).mean()) - np.sqrt(2 / np.pi)) < 0.03
 
 
+def test_noisy_linear_draws_its_noise_in_its_own_dtype():
+    layer = NoisyLinear(5, 3).double()
+    torch.manual_seed(0)
+    layer.reset_noise()
+    torch.manual_seed(0)
+    drawn = torch.randn(5, dtype=torch.float64)
+    torch.testing.assert_close(layer.epsilon_in, drawn.sign() * drawn.abs().sqrt(), rtol=0, atol=0)
+    assert layer.epsilon_out.dtype == torch.float64
+
+
 def test_noisy_value_module_has_layer_norm_and_noisy_layers():
     module = CentroidValues(4, 5, hidden=(8, 8), noisy=True)
     kinds = [type(m).__name__ for m in module.trunk]
