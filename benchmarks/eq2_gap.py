@@ -47,14 +47,15 @@ def main() -> None:
     axis = torch.linspace(-2.5, 2.5, 251, dtype=torch.float64)
     grid = torch.stack(torch.meshgrid(axis, axis, indexing="xy"), -1).view(1, -1, 2)
     side = torch.linspace(-2, 2, 5, dtype=torch.float64)
-    lattice = torch.stack(torch.meshgrid(side, side, indexing="xy"), -1).view(1, 25, 2).expand(n_states, -1, -1)
+    lattice = torch.stack(torch.meshgrid(side, side, indexing="xy"), -1).view(1, 25, 2)
+    lattice = lattice.expand(n_states, -1, -1)
     random = torch.rand(n_states, 25, 2, generator=generator, dtype=torch.float64) * 4 - 2
     rows = []
     for name, centroids in (("lattice", lattice), ("random", random)):
         for beta in BETAS:
             exact, library = worst_gaps(centroids, values, grid, beta)
             rows.append({"centroids": name, "beta": beta, "exact_gap": exact, "library_gap": library})
-            print(f"{name:8s} beta {beta:5.1f}: worst gap, exact distance {exact:.2e}, library kernel {library:.2e}")
+            print(f"{name:8s} beta {beta:5.1f}: worst gap, exact {exact:.2e}, library kernel {library:.2e}")
     out = Path(__file__).resolve().parent.parent / "data" / "benchmarks" / "eq2_gap.csv"
     write_csv(out, ["centroids", "beta", "exact_gap", "library_gap"], rows)
     print(f"wrote {out}")
