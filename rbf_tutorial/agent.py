@@ -290,9 +290,14 @@ class Agent:
         return loss.detach()
 
     # ------------------------------------------------------------------ evaluation
+    def make_env_copy(self) -> gym.Env:
+        """A fresh copy of the training environment (remade from its id, or a deep copy of an
+        unregistered one taken when the agent was made)."""
+        return self._make_env_copy()
+
     def make_eval_env(self, n: int) -> gym.vector.VectorEnv:
         """n fresh copies of the training environment as one vector environment."""
-        return gym.vector.SyncVectorEnv([self._make_env_copy for _ in range(n)])
+        return gym.vector.SyncVectorEnv([self.make_env_copy for _ in range(n)])
 
     def evaluate(self, n_episodes: int = 10, seed: int | None = None) -> np.ndarray:
         """Undiscounted returns [n_episodes] of greedy episodes, run as one vector of environments

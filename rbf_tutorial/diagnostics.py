@@ -16,7 +16,11 @@ parameters):
   the greedy episodes are played on past the task's time limit for the `horizon` steps after which
   gamma^steps falls below `max_missing` (1% by default: 459 steps at gamma 0.99), and every step
   within the time limit is compared with a return that misses at most that share of its weight.
-  The episode returns and lengths, the centroids and the actions are those within the limit.
+  The episode returns and lengths, the centroids and the actions are those within the limit. (An
+  environment that cuts its own episodes, without gym.make's TimeLimit wrapper, cannot be played on:
+  there the steps within `horizon` of the cut are left out, with a warning.) The returns are of the
+  raw rewards, while the agent learns from rewards clipped to +-reward_clip: where rewards are
+  clipped (`clipped_reward_share` > 0) part of q_bias is the clip's.
 - **centroids and actions**: how far the N centroids a_i(s) spread over the action box at the
   visited states (per-dimension standard deviation over centroids, in units of half the range; 0.58
   for uniform spread), the share of centroid coordinates and of greedy action coordinates on a bound
@@ -30,6 +34,7 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from pathlib import Path
 
 import gymnasium as gym
@@ -101,29 +106,36 @@ def horizon(gamma: float, max_missing: float = MAX_MISSING) -> int:
     return math.ceil(math.log(max_missing) / math.log(gamma)) if 0 < gamma < 1 else 0
 
 
-def _time_limits(env) -> list[TimeLimit]:
-    found = []
-    while isinstance(env, gym.Wrapper):
-        if isinstance(env, TimeLimit):
-            found.append(env)
-        env = env.env
-    return found
+def _played_past_its_limit(env: gym.Env, past_limit: int) -> tuple[gym.Env, int | None]:
+    """(env, its time limit): an outermost TimeLimit wrapper (as gym.make puts it) is replaced by one
+    past_limit steps longer; (env, None) when there is none to extend."""
+    if not isinstance(env, TimeLimit):
+        return env, None
+    limit = env.spec.max_episode_steps if env.spec is not None else None
+    if limit is None:
+        return env, None
+    return (TimeLimit(env.env, limit + past_limit) if past_limit else env), limit
 
 
 def greedy_episodes(
-    agent: Agent, n_episodes: int = 5, seed: int | None = None, past_limit: int = 0
+    agent: Agent, n_episodes: int = 5, seed: int | None = None, past_limit: int | None = None
 ) -> list[dict]:
     """n greedy episodes (mean weights, no dropout), one environment each; per episode the arrays
     obs [T, obs_dim], actions [T, A], rewards [T], q [T] (the online network's Q of the greedy action,
-    its mean over quantiles when distributional), `terminated` (False: cut by a time limit) and
-    `length`, the steps within the task's time limit (the episode `agent.evaluate` plays).
+    its mean over quantiles when distributional), `terminated` (the episode as played, extension
+    included, ended by a termination; False: cut by a time limit), `length` (the steps within the
+    task's time limit: the episode `agent.evaluate` plays) and `extended` (whether it was played on
+    past that limit).
 
     seed: of the first episode (episode i uses seed + i); default the evaluation seeds of
-    `agent.evaluate`, 10_000 + 1_000 * agent seed. past_limit: steps to play on past the time
-    limit of the environment's TimeLimit wrapper (T then runs up to length + past_limit).
+    `agent.evaluate`, 10_000 + 1_000 * agent seed. past_limit: steps to play on past the time limit
+    of the environment's TimeLimit wrapper; default `horizon(gamma)`, so that every step within the
+    limit has a return missing at most MAX_MISSING of its weight. An environment that cuts its own
+    episodes, without gym.make's TimeLimit wrapper, is not extended (`extended` False).
     """
     if not isinstance(n_episodes, int) or n_episodes <= 0:
         raise ConfigError(f"n_episodes must be a positive integer, got {n_episodes!r}")
+    past_limit = horizon(agent.config.gamma) if past_limit is None else past_limit
     if not isinstance(past_limit, int) or past_limit < 0:
         raise ConfigError(f"past_limit must be a non-negative integer, got {past_limit!r}")
     seed = (10_000 + 1_000 * (agent.seed or 0)) if seed is None else seed
@@ -134,31 +146,28 @@ def greedy_episodes(
     online.values.eval()
     try:
         for i in range(n_episodes):
-            env = agent.make_eval_env(1)
-            limits = _time_limits(env.envs[0])
-            limit = min((w._max_episode_steps for w in limits), default=None)  # gymnasium's own field
-            for w in limits:
-                w._max_episode_steps += past_limit
-            obs, _ = env.reset(seed=[seed + i])
+            env, limit = _played_past_its_limit(agent.make_env_copy(), past_limit)
+            obs, _ = env.reset(seed=seed + i)
             record = {"obs": [], "actions": [], "rewards": [], "q": []}
             while True:
                 with torch.inference_mode():
                     action, q, _ = online.greedy(
-                        torch.as_tensor(obs, dtype=torch.float32, device=agent.device)
+                        torch.as_tensor(obs[None], dtype=torch.float32, device=agent.device)
                     )
-                action = action.cpu().numpy()
-                record["obs"].append(obs[0])
-                record["actions"].append(action[0])
+                action = action[0].cpu().numpy()
+                record["obs"].append(obs)
+                record["actions"].append(action)
                 record["q"].append(float(q[0]))
                 obs, reward, terminated, truncated, _ = env.step(action)
-                record["rewards"].append(float(reward[0]))
-                if terminated[0] or truncated[0]:
+                record["rewards"].append(float(reward))
+                if terminated or truncated:
                     break
             env.close()
             episode = {k: np.asarray(v) for k, v in record.items()}
-            episode["terminated"] = bool(terminated[0])
             steps = len(record["rewards"])
+            episode["terminated"] = bool(terminated)
             episode["length"] = steps if limit is None else min(steps, limit)
+            episode["extended"] = limit is not None and past_limit > 0
             episodes.append(episode)
     finally:
         online.locations.train(modes[0])
@@ -288,6 +297,13 @@ def measure(
     """One row of DIAGNOSTIC_FIELDS for the agent as it is now (the update's quantities are nan
     while its replay buffer is empty, as after RBFDQN.load without the buffer)."""
     played = greedy_episodes(agent, episodes, past_limit=horizon(agent.config.gamma, max_missing))
+    if any(not e["extended"] and not e["terminated"] for e in played):
+        warnings.warn(
+            f"{agent.env_id}: its episodes end at a time limit that is not gym.make's TimeLimit wrapper, "
+            "so they could not be played on past it: Q is compared with returns only at the steps "
+            "far enough from the end (value_vs_returns)",
+            stacklevel=2,
+        )
     obs = np.concatenate([e["obs"][: e["length"]] for e in played])
     actions = np.concatenate([e["actions"][: e["length"]] for e in played])
     out = {

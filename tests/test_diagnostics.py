@@ -3,6 +3,7 @@ the run it measures exactly as it would have been."""
 
 import math
 
+import gymnasium
 import numpy as np
 import pytest
 import torch
@@ -94,6 +95,41 @@ def test_episodes_are_played_past_the_time_limit_and_compared_within_it():
     row = measure(agent, episodes=2)
     assert row["mean_length"] == 200 and math.isfinite(row["q_start"])
     assert row["mean_return"] == pytest.approx(agent.evaluate(2).mean(), rel=1e-5)
+
+
+class EndsAt15(TargetReach):
+    """TargetReach that terminates at its 15th step (and never truncates itself)."""
+
+    def step(self, action):
+        obs, reward, _, _, info = super().step(action)
+        return obs, reward, self.t >= 15, False, info
+
+
+def test_an_episode_that_terminates_past_the_limit_is_compared_in_full_within_it():
+    gymnasium.register("EndsAt15-v0", entry_point=EndsAt15, max_episode_steps=10)
+    try:
+        agent = RBFDQN(toy_config("vanilla"), gymnasium.make("EndsAt15-v0"), seed=1)
+        gamma = agent.config.gamma
+        (episode,) = greedy_episodes(agent, 1)  # past_limit defaults to horizon(gamma), far past 15
+        assert len(episode["rewards"]) == 15 and episode["length"] == 10
+        assert episode["terminated"] and episode["extended"]
+        g = [sum(gamma**k * episode["rewards"][t + k] for k in range(15 - t)) for t in range(10)]
+        out = value_vs_returns([episode], gamma)
+        assert out["mc_return_mean"] == pytest.approx(np.mean(g), rel=1e-9)  # exact: all 10 kept
+        assert out["q_mean"] == pytest.approx(episode["q"][:10].mean(), rel=1e-9)
+        row = measure(agent, episodes=1)
+        assert row["mean_length"] == 10
+        assert row["mean_return"] == pytest.approx(episode["rewards"][:10].sum(), rel=1e-6)
+    finally:
+        gymnasium.registry.pop("EndsAt15-v0")
+
+
+def test_an_env_that_cuts_its_own_episodes_is_not_extended_and_says_so():
+    agent = RBFDQN(toy_config("vanilla"), TargetReach(), seed=1)  # truncates itself at 20, no TimeLimit
+    (episode,) = greedy_episodes(agent, 1)
+    assert len(episode["rewards"]) == 20 and episode["length"] == 20 and not episode["extended"]
+    with pytest.warns(UserWarning, match="could not be played on past it"):
+        measure(agent, episodes=1)
 
 
 def test_centroid_stats_against_numpy(trained):
