@@ -36,12 +36,12 @@ EXPECTED = {
     "01_rbf_q_function.ipynb": {"widgets": 7, "figures": 5, "videos": 0},
     "02_bandit_quantile_regression.ipynb": {"widgets": 0, "figures": 8, "videos": 0},
     "03_vanilla_rbf_dqn.ipynb": {"widgets": 4, "figures": 3, "videos": 2},
-    "04_double.ipynb": {"widgets": 0, "figures": 3, "videos": 0},
+    "04_double.ipynb": {"widgets": 0, "figures": 4, "videos": 0},
     "05_distributional.ipynb": {"widgets": 1, "figures": 5, "videos": 0},
     "06_prioritized_replay.ipynb": {"widgets": 1, "figures": 5, "videos": 0},
     "07_dueling.ipynb": {"widgets": 0, "figures": 2, "videos": 0},
-    "08_noisy_nets.ipynb": {"widgets": 0, "figures": 3, "videos": 0},
-    "09_n_step.ipynb": {"widgets": 0, "figures": 4, "videos": 0},
+    "08_noisy_nets.ipynb": {"widgets": 0, "figures": 4, "videos": 0},
+    "09_n_step.ipynb": {"widgets": 0, "figures": 6, "videos": 0},
 }
 
 # JupyterLab user settings: every cell attached to the page (no windowing, so all outputs are in the DOM
