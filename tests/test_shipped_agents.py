@@ -20,6 +20,7 @@ def test_every_shipped_checkpoint_is_listed_with_its_run():
     assert {p.name for p in CHECKPOINTS.glob("*.pt")} == set(MANIFEST)
     for name, entry in MANIFEST.items():
         assert (DATA / entry["run"] / "final_evaluation.json").is_file(), name
+        assert entry["command"].startswith("python -m rbf_tutorial "), name  # how to make it again
 
 
 @pytest.mark.parametrize("name", sorted(MANIFEST))
