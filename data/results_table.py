@@ -1,0 +1,148 @@
+"""The README's results table, made from the files in this folder: every cell names the file it comes from.
+
+    python data/results_table.py          # prints the markdown table (run from the repository root)
+
+Rows per task: our agents and SB3 SAC at cpu scale (the 100-episode final evaluation of each finished
+run, their mean over seeds with a Student-t 95% interval), the authors' recorded RBF-DQN runs (mean of
+their last 10 evaluations, or of the 10 evaluations up to the episode that matches our budget, averaged
+over their seeds) and the published 1M-step numbers. A planned row with no finished run says so.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+DATA = Path(__file__).parent
+sys.path.insert(0, str(DATA.parent))
+from rbf_tutorial.stats import mean_interval  # noqa: E402
+
+# (label, glob of run directories under data/)
+OURS = {
+    "Pendulum-v1": [
+        ("RBF-DQN vanilla", "pendulum_cpu_ablations_sweep/runs/Pendulum-v1_vanilla_cpu_seed*"),
+        ("Rainbow RBF-DQN", "pendulum_cpu_ablations_sweep/runs/Pendulum-v1_rainbow_cpu_seed*"),
+        ("SB3 SAC", "sac_pendulum_cpu/runs/Pendulum-v1_sac_seed*"),
+    ],
+    "LunarLanderContinuous-v3": [
+        ("RBF-DQN vanilla", "lunarlander_cpu_sweep/runs/LunarLanderContinuous-v3_vanilla_cpu_seed*"),
+        ("Rainbow RBF-DQN", "lunarlander_cpu_sweep/runs/LunarLanderContinuous-v3_rainbow_cpu_seed*"),
+        ("SB3 SAC", "sac_lunarlander_cpu/runs/LunarLanderContinuous-v3_sac_seed*"),
+    ],
+    "BipedalWalker-v3": [("Rainbow RBF-DQN", "bipedalwalker_cpu_rainbow/runs/*_seed*")],
+    "Hopper-v5": [
+        ("RBF-DQN vanilla", "hopper_cpu_search/runs/Hopper-v5_vanilla_cpu_lr=0.0003_lr_location=3e-05_seed0"),
+        ("RBF-DQN vanilla", "hopper_cpu_confirm_vanilla/runs/*_seed*"),
+        ("Rainbow RBF-DQN", "hopper_cpu_confirm_rainbow/runs/*_seed*"),
+        ("SB3 SAC", "sac_hopper_cpu/runs/Hopper-v5_sac_seed*"),
+    ],
+    "HalfCheetah-v5": [
+        ("RBF-DQN vanilla", "halfcheetah_cpu_confirm_vanilla/runs/*_seed*"),
+        ("Rainbow RBF-DQN", "halfcheetah_cpu_confirm_rainbow/runs/*_seed*"),
+        ("SB3 SAC", "sac_halfcheetah_cpu/runs/HalfCheetah-v5_sac_seed*"),
+    ],
+    "Ant-v5": [("Rainbow RBF-DQN", "ant_cpu_rainbow/runs/*_seed*")],
+    "Humanoid-v5": [("Rainbow RBF-DQN", "humanoid_cpu_rainbow/runs/*_seed*")],
+}
+# the authors' recorded runs: their file prefix, and the episode that matches our budget where steps and
+# episodes correspond (HalfCheetah's episodes always last 1000 steps)
+AUTHORS = {
+    "BipedalWalker-v3": ("BipedalWalker", None),
+    "Hopper-v5": ("Hopper", None),
+    "HalfCheetah-v5": ("HalfCheetah", 200),
+    "Ant-v5": ("Ant", None),
+}
+PUBLISHED = DATA / "published" / "fujimoto2018_table1.csv"
+
+
+def finished_runs(pattern: str) -> list[tuple[Path, dict]]:
+    runs = []
+    for root in sorted(DATA.glob(pattern)):
+        final = root / "final_evaluation.json"
+        if final.is_file():
+            runs.append((root, json.loads(final.read_text())))
+    return runs
+
+
+def fmt_interval(values: list[float]) -> str:
+    if len(values) == 1:
+        return f"{values[0]:.1f} (1 seed)"
+    interval = mean_interval(values)
+    return f"{interval.value:.1f} [{interval.low:.1f}, {interval.high:.1f}]"
+
+
+def authors_rows(task: str) -> list[str]:
+    prefix, matching_episode = AUTHORS[task]
+    rows = []
+    for variant, label in (("vanilla", "authors' RBF-DQN"), ("per", "authors' RBF-DQN + PER")):
+        files = sorted((DATA / "authors_rbf_dqn").glob(f"{prefix}_{variant}_seed*.csv"))
+        curves = [
+            np.array([[float(r["episode"]), float(r["eval_return"])] for r in csv.DictReader(f.open())])
+            for f in files
+        ]
+        source = f"`authors_rbf_dqn/{prefix}_{variant}_seed*.csv`"
+        if matching_episode is not None:
+            at = [c[(c[:, 0] <= matching_episode)][-10:, 1].mean() for c in curves]
+            budget = f"{matching_episode} episodes (= our steps)"
+            value = f"{np.mean(at):.1f} (mean of the 10 evaluations up to there)"
+            rows.append(f"| | {label} (paper sizes) | {budget} | {len(files)} | {value} | {source} |")
+        last = [c[-10:, 1].mean() for c in curves]
+        end = int(min(c[-1, 0] for c in curves))
+        rows.append(
+            f"| | {label} (paper sizes) | {end} episodes (their budget) | {len(files)} | "
+            f"{np.mean(last):.1f} (mean of the last 10 evaluations) | {source} |"
+        )
+    return rows
+
+
+def published_rows(task: str) -> list[str]:
+    name = task.split("-")[0]
+    rows = []
+    for r in csv.DictReader(PUBLISHED.open()):
+        if r["task"] == name:
+            spread = f" +- {float(r['std']):.1f}" if r["std"] else ""
+            agent = f"{r['algorithm']} (Fujimoto et al. 2018)"
+            budget = f"1M steps, Gym {r['environment_version']}"
+            value = f"{float(r['max_average_return']):.1f}{spread} (max of the average curve)"
+            rows.append(f"| | {agent} | {budget} | {r['trials']} | {value} | `published/{PUBLISHED.name}` |")
+    return rows
+
+
+def table() -> str:
+    lines = [
+        "| task | agent | budget | seeds | return: mean [95% CI] | file(s) in data/ |",
+        "|---|---|---|---|---|---|",
+    ]
+    for task, entries in OURS.items():
+        first = True
+        merged: dict[str, list[tuple[Path, dict]]] = {}
+        patterns: dict[str, list[str]] = {}
+        for label, pattern in entries:
+            merged.setdefault(label, []).extend(finished_runs(pattern))
+            patterns.setdefault(label, []).append(f"`{pattern.split('/runs/')[0]}/`")
+        for label, runs in merged.items():
+            cell = f"| {task if first else ''} | {label} | "
+            first = False
+            if not runs:
+                lines.append(cell + "cpu scale | 0 | not run yet | |")
+                continue
+            steps = sorted({final["steps"] for _, final in runs})
+            finals = [final["final_mean_return"] for _, final in runs]
+            seeds = ", ".join(f"{f:.1f}" for f in finals)
+            budget = f"cpu scale, {'/'.join(f'{s // 1000}k' for s in steps)} steps"
+            files = ", ".join(dict.fromkeys(patterns[label]))
+            lines.append(
+                cell + f"{budget} | {len(runs)} | {fmt_interval(finals)}; per seed {seeds} | {files} |"
+            )
+        if task in AUTHORS:
+            lines.extend(authors_rows(task))
+        lines.extend(published_rows(task))
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    print(table())

@@ -1,0 +1,17 @@
+"""The README's results table is the one data/results_table.py makes from the files in data/ today."""
+
+import importlib.util
+from pathlib import Path
+
+REPO = Path(__file__).parent.parent
+
+
+def test_readme_table_is_made_from_data():
+    spec = importlib.util.spec_from_file_location("results_table", REPO / "data" / "results_table.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    table = module.table()
+    assert table.count("\n") > 20  # every task has rows
+    assert table in (REPO / "README.md").read_text(), (
+        "README.md's results table is out of date: paste the output of `python data/results_table.py`"
+    )
