@@ -215,6 +215,12 @@ def _parser() -> argparse.ArgumentParser:
         help="the share of its weight a compared Monte-Carlo return may miss: the greedy episodes play "
         "on past the time limit until gamma^steps falls below it (default 0.01)",
     )
+    diagnose.add_argument(
+        "--before-termination",
+        action="store_true",
+        help="also: Q against the return 100, 50, 20, 10 and 1 steps before each termination (a fall) "
+        "of the greedy episodes, a second JSON line per checkpoint",
+    )
     diagnose.add_argument("--out", default=None, help="a CSV file for the rows")
     diagnose.add_argument("--device", default="auto")
 
@@ -277,7 +283,7 @@ def cmd_train(args) -> int:
 
 def cmd_diagnose(args) -> int:
     from .checkpoint import buffer_path
-    from .diagnostics import DIAGNOSTIC_FIELDS, measure
+    from .diagnostics import DIAGNOSTIC_FIELDS, before_termination, greedy_episodes, measure
     from .run_dir import write_csv
 
     rows = []
@@ -291,6 +297,11 @@ def cmd_diagnose(args) -> int:
         row = {"checkpoint": str(given)} | measure(agent, args.episodes, args.max_missing)
         rows.append(row)
         print(json.dumps({k: round(v, 4) if isinstance(v, float) else v for k, v in row.items()}))
+        if args.before_termination:
+            played = greedy_episodes(agent, args.episodes, past_limit=0)
+            falls = before_termination(played, agent.config.gamma)
+            falls = {k: [round(x, 2) for x in v] if k in ("q", "mc_return") else v for k, v in falls.items()}
+            print(json.dumps({"checkpoint": str(given)} | falls))
     if args.out:
         write_csv(args.out, ["checkpoint", *DIAGNOSTIC_FIELDS], rows)
     return 0

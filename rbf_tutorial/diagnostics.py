@@ -28,6 +28,10 @@ parameters):
 - **the update**: the TD loss and the gradient norms of the value and location modules on a batch
   drawn uniformly from the replay buffer; the share of terminal transitions in the buffer, and of
   rewards beyond the clip (`update_stats`).
+
+Apart from the callback's row, `before_termination` compares Q with the return in the last steps
+before each termination (a fall, on the locomotion tasks): whether the agent sees a fall coming
+(`python -m rbf_tutorial diagnose --before-termination`).
 """
 
 from __future__ import annotations
@@ -49,6 +53,8 @@ from .run_dir import read_csv, write_csv
 __all__ = [
     "DIAGNOSTIC_FIELDS",
     "Diagnostics",
+    "STEPS_BEFORE",
+    "before_termination",
     "centroid_stats",
     "discounted_returns",
     "greedy_episodes",
@@ -211,6 +217,33 @@ def value_vs_returns(episodes: list[dict], gamma: float, max_missing: float = MA
         "q_start": float(np.mean(q0)),
         "mc_return_start": float(np.mean(g0)),
     }
+
+
+STEPS_BEFORE = (100, 50, 20, 10, 1)
+"""Where `before_termination` compares Q with the return: this many steps before each termination."""
+
+
+def before_termination(episodes: list[dict], gamma: float, steps_before=STEPS_BEFORE) -> dict:
+    """Does the agent see a termination (a fall) coming? Q of the greedy action against the discounted
+    return collected, at the states k steps before the end of each episode that a termination ended
+    within its time limit (k = 1: the last state, whose action ends the episode).
+
+    A Q well above the return at k = 50 or 100 means the agent values as safe the states from which it
+    then falls; a Q that drops with the return only in the last few steps, that it sees the fall too late.
+    Returns terminations (the number of such episodes), steps_before, and per k the means over the
+    episodes at least k steps long: q, mc_return (nan where none is).
+    """
+    # ended by a termination within the time limit (not one met while played on past it)
+    ends = [
+        e for e in episodes if e["terminated"] and len(e["rewards"]) == e.get("length", len(e["rewards"]))
+    ]
+    returns = [discounted_returns(e["rewards"], gamma) for e in ends]
+    q, g = [], []
+    for k in steps_before:
+        at = [(e["q"][len(r) - k], r[len(r) - k]) for e, r in zip(ends, returns) if len(r) >= k]
+        q.append(float(np.mean([a for a, _ in at])) if at else float("nan"))
+        g.append(float(np.mean([b for _, b in at])) if at else float("nan"))
+    return {"terminations": len(ends), "steps_before": list(steps_before), "q": q, "mc_return": g}
 
 
 def centroid_stats(agent: Agent, obs: np.ndarray, actions: np.ndarray | None = None) -> dict:

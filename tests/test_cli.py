@@ -241,3 +241,8 @@ def test_train_diagnostics_and_diagnose_measure_the_same_agent(tmp_path, capsys)
     assert printed["step"] == 400 and printed["q_start"] == pytest.approx(expected["q_start"], abs=1e-3)
     assert printed["terminal_share"] == expected["terminal_share"] == 0.0  # Pendulum never terminates
     assert csv_out.read_text().splitlines()[0] == ",".join(["checkpoint", *DIAGNOSTIC_FIELDS])
+    # a second line with --before-termination: Pendulum never terminates, so no episode to read
+    assert main(["diagnose", str(run), "--episodes", "2", "--before-termination"]) == 0
+    first, second = (json.loads(line) for line in capsys.readouterr().out.splitlines())
+    assert first["step"] == 400 and second["terminations"] == 0
+    assert second["steps_before"] == [100, 50, 20, 10, 1]

@@ -13,6 +13,7 @@ from rbf_tutorial import RBFDQN, ConfigError, Diagnostics, preset
 from rbf_tutorial.diagnostics import (
     DIAGNOSTIC_FIELDS,
     MAX_MISSING,
+    before_termination,
     centroid_stats,
     discounted_returns,
     greedy_episodes,
@@ -51,6 +52,25 @@ def test_value_vs_returns_drops_the_steps_a_time_limit_cut_short():
     assert math.isnan(value_vs_returns([short], gamma, 0.05)["q_bias"])  # nothing left to compare
     with pytest.raises(ConfigError, match="max_missing"):
         value_vs_returns([cut], gamma, max_missing=1.5)
+
+
+def test_before_termination_against_loops():
+    gamma, rng = 0.95, np.random.default_rng(3)
+    fell = [dict(rewards=rng.normal(size=n), q=rng.normal(size=n), terminated=True) for n in (120, 30, 60)]
+    cut = {"rewards": rng.normal(size=80), "q": rng.normal(size=80), "terminated": False}
+    late = {"rewards": rng.normal(size=90), "q": rng.normal(size=90), "terminated": True, "length": 70}
+    out = before_termination([*fell, cut, late], gamma, steps_before=(100, 50, 10, 1))
+    assert out["terminations"] == 3 and out["steps_before"] == [100, 50, 10, 1]  # not cut, not past its limit
+    for i, k in enumerate((100, 50, 10, 1)):
+        q, g = [], []
+        for e in fell:
+            T = len(e["rewards"])
+            if T >= k:  # the state k steps before the end: index T - k
+                q.append(e["q"][T - k])
+                g.append(sum(gamma**j * e["rewards"][T - k + j] for j in range(k)))
+        assert out["q"][i] == pytest.approx(np.mean(q)) and out["mc_return"][i] == pytest.approx(np.mean(g))
+    assert len([e for e in fell if len(e["rewards"]) >= 100]) == 1  # k = 100: one episode is long enough
+    assert math.isnan(before_termination([cut], gamma)["q"][0])
 
 
 @pytest.fixture(scope="module")
