@@ -1,6 +1,6 @@
 """The README's results table, made from the files in this folder: every cell names the file it comes from.
 
-    python data/results_table.py          # prints the markdown table (run from the repository root)
+    python data/results_table.py          # prints the markdown table
 
 Rows per task: our agents and SB3 SAC at cpu scale (the 100-episode final evaluation of each finished
 run, their mean over seeds with a Student-t 95% interval), the authors' recorded RBF-DQN runs (mean of
@@ -71,6 +71,8 @@ def finished_runs(pattern: str) -> list[tuple[Path, dict]]:
 def fmt_interval(values: list[float]) -> str:
     if len(values) == 1:
         return f"{values[0]:.1f} (1 seed)"
+    if len(values) == 2:  # a Student-t interval of 2 seeds (t = 12.7) says little: no interval
+        return f"{np.mean(values):.1f} (2 seeds: no interval)"
     interval = mean_interval(values)
     return f"{interval.value:.1f} [{interval.low:.1f}, {interval.high:.1f}]"
 
@@ -87,14 +89,17 @@ def authors_rows(task: str) -> list[str]:
         source = f"`authors_rbf_dqn/{prefix}_{variant}_seed*.csv`"
         if matching_episode is not None:
             at = [c[(c[:, 0] <= matching_episode)][-10:, 1].mean() for c in curves]
+            window = [c[(c[:, 0] <= matching_episode)][-10:, 0] for c in curves]
+            first, last = int(min(w[0] for w in window)), int(max(w[-1] for w in window))
             budget = f"{matching_episode} episodes (= our steps)"
-            value = f"{np.mean(at):.1f} (mean of the 10 evaluations up to there)"
+            value = f"{np.mean(at):.1f} (mean of their evaluations at episodes {first} to {last})"
             rows.append(f"| | {label} (paper sizes) | {budget} | {len(files)} | {value} | {source} |")
         last = [c[-10:, 1].mean() for c in curves]
         end = int(min(c[-1, 0] for c in curves))
+        first = int(min(c[-10, 0] for c in curves))
+        value = f"{np.mean(last):.1f} (mean of their last 10 evaluations, episodes {first} to {end})"
         rows.append(
-            f"| | {label} (paper sizes) | {end} episodes (their budget) | {len(files)} | "
-            f"{np.mean(last):.1f} (mean of the last 10 evaluations) | {source} |"
+            f"| | {label} (paper sizes) | {end} episodes (their budget) | {len(files)} | {value} | {source} |"
         )
     return rows
 
@@ -128,7 +133,7 @@ def table() -> str:
             cell = f"| {task if first else ''} | {label} | "
             first = False
             if not runs:
-                lines.append(cell + "cpu scale | 0 | not run yet | |")
+                lines.append(cell + "cpu scale | 0 | no finished run on this protocol yet | |")
                 continue
             steps = sorted({final["steps"] for _, final in runs})
             finals = [final["final_mean_return"] for _, final in runs]

@@ -219,7 +219,7 @@ def _parser() -> argparse.ArgumentParser:
         "--before-termination",
         action="store_true",
         help="also: Q against the return 100, 50, 20, 10 and 1 steps before each termination (a fall) "
-        "of the greedy episodes, a second JSON line per checkpoint",
+        "of the same greedy episodes (played again), a second JSON line per checkpoint (not in --out)",
     )
     diagnose.add_argument("--out", default=None, help="a CSV file for the rows")
     diagnose.add_argument("--device", default="auto")
@@ -300,7 +300,10 @@ def cmd_diagnose(args) -> int:
         if args.before_termination:
             played = greedy_episodes(agent, args.episodes, past_limit=0)
             falls = before_termination(played, agent.config.gamma)
-            falls = {k: [round(x, 2) for x in v] if k in ("q", "mc_return") else v for k, v in falls.items()}
+            falls = {
+                k: [round(x, 2) for x in v] if k in ("q", "mc_return", "gap_sd") else v
+                for k, v in falls.items()
+            }
             print(json.dumps({"checkpoint": str(given)} | falls))
     if args.out:
         write_csv(args.out, ["checkpoint", *DIAGNOSTIC_FIELDS], rows)

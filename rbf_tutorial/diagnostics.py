@@ -230,20 +230,31 @@ def before_termination(episodes: list[dict], gamma: float, steps_before=STEPS_BE
 
     A Q well above the return at k = 50 or 100 means the agent values as safe the states from which it
     then falls; a Q that drops with the return only in the last few steps, that it sees the fall too late.
-    Returns terminations (the number of such episodes), steps_before, and per k the means over the
-    episodes at least k steps long: q, mc_return (nan where none is).
+    Episodes that fell are ones that went worse than the agent expected, so part of a gap Q - G here is
+    the selection's: compare it with the gap over whole episodes (`value_vs_returns`).
+    Returns terminations (the number of such episodes), steps_before, and per k over the episodes at
+    least k steps long: the means q and mc_return, and gap_sd, the standard deviation of Q - G over
+    them (nan where none is, or, for gap_sd, one).
     """
     # ended by a termination within the time limit (not one met while played on past it)
     ends = [
         e for e in episodes if e["terminated"] and len(e["rewards"]) == e.get("length", len(e["rewards"]))
     ]
     returns = [discounted_returns(e["rewards"], gamma) for e in ends]
-    q, g = [], []
+    nan = float("nan")
+    q, g, sd = [], [], []
     for k in steps_before:
-        at = [(e["q"][len(r) - k], r[len(r) - k]) for e, r in zip(ends, returns) if len(r) >= k]
-        q.append(float(np.mean([a for a, _ in at])) if at else float("nan"))
-        g.append(float(np.mean([b for _, b in at])) if at else float("nan"))
-    return {"terminations": len(ends), "steps_before": list(steps_before), "q": q, "mc_return": g}
+        at = np.array([(e["q"][len(r) - k], r[len(r) - k]) for e, r in zip(ends, returns) if len(r) >= k])
+        q.append(float(at[:, 0].mean()) if len(at) else nan)
+        g.append(float(at[:, 1].mean()) if len(at) else nan)
+        sd.append(float(np.std(at[:, 0] - at[:, 1], ddof=1)) if len(at) > 1 else nan)
+    return {
+        "terminations": len(ends),
+        "steps_before": list(steps_before),
+        "q": q,
+        "mc_return": g,
+        "gap_sd": sd,
+    }
 
 
 def centroid_stats(agent: Agent, obs: np.ndarray, actions: np.ndarray | None = None) -> dict:

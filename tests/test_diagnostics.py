@@ -69,6 +69,13 @@ def test_before_termination_against_loops():
                 q.append(e["q"][T - k])
                 g.append(sum(gamma**j * e["rewards"][T - k + j] for j in range(k)))
         assert out["q"][i] == pytest.approx(np.mean(q)) and out["mc_return"][i] == pytest.approx(np.mean(g))
+        gaps = [a - b for a, b in zip(q, g)]
+        if len(gaps) > 1:
+            mean = sum(gaps) / len(gaps)
+            sd = math.sqrt(sum((x - mean) ** 2 for x in gaps) / (len(gaps) - 1))
+            assert out["gap_sd"][i] == pytest.approx(sd)
+        else:
+            assert math.isnan(out["gap_sd"][i])
     assert len([e for e in fell if len(e["rewards"]) >= 100]) == 1  # k = 100: one episode is long enough
     assert math.isnan(before_termination([cut], gamma)["q"][0])
 
