@@ -135,7 +135,9 @@ def table() -> str:
             if not runs:
                 lines.append(cell + "cpu scale | 0 | no finished run on this protocol yet | |")
                 continue
-            steps = sorted({final["steps"] for _, final in runs})
+            steps = sorted(
+                {final.get("steps", final.get("total_steps")) for _, final in runs}
+            )  # SAC: total_steps
             finals = [final["final_mean_return"] for _, final in runs]
             seeds = ", ".join(f"{f:.1f}" for f in finals)
             budget = f"cpu scale, {'/'.join(f'{s // 1000}k' for s in steps)} steps"
