@@ -219,7 +219,7 @@ def _parser() -> argparse.ArgumentParser:
         "--before-termination",
         action="store_true",
         help="also: Q against the return 100, 50, 20, 10 and 1 steps before each termination (a fall) "
-        "of the same greedy episodes (played again), a second JSON line per checkpoint (not in --out)",
+        "of the same greedy episodes, a second JSON line per checkpoint (not in --out)",
     )
     diagnose.add_argument("--out", default=None, help="a CSV file for the rows")
     diagnose.add_argument("--device", default="auto")
@@ -283,7 +283,7 @@ def cmd_train(args) -> int:
 
 def cmd_diagnose(args) -> int:
     from .checkpoint import buffer_path
-    from .diagnostics import DIAGNOSTIC_FIELDS, before_termination, greedy_episodes, measure
+    from .diagnostics import DIAGNOSTIC_FIELDS, before_termination, greedy_episodes, horizon, measure
     from .run_dir import write_csv
 
     rows = []
@@ -294,11 +294,13 @@ def cmd_diagnose(args) -> int:
         agent = RBFDQN.load(path, device=args.device)
         if buffer_path(path).is_file():
             agent.load_buffer(buffer_path(path))
-        row = {"checkpoint": str(given)} | measure(agent, args.episodes, args.max_missing)
+        played = greedy_episodes(
+            agent, args.episodes, past_limit=horizon(agent.config.gamma, args.max_missing)
+        )
+        row = {"checkpoint": str(given)} | measure(agent, args.episodes, args.max_missing, played=played)
         rows.append(row)
         print(json.dumps({k: round(v, 4) if isinstance(v, float) else v for k, v in row.items()}))
-        if args.before_termination:
-            played = greedy_episodes(agent, args.episodes, past_limit=0)
+        if args.before_termination:  # the same episodes; terminations past the time limit are left out
             falls = before_termination(played, agent.config.gamma)
             falls = {
                 k: [round(x, 2) for x in v] if k in ("q", "mc_return", "gap_sd") else v

@@ -336,11 +336,19 @@ def update_stats(agent: Agent, batch_size: int | None = None, rng: np.random.Gen
 
 
 def measure(
-    agent: Agent, episodes: int = 5, max_missing: float = MAX_MISSING, rng: np.random.Generator | None = None
+    agent: Agent,
+    episodes: int = 5,
+    max_missing: float = MAX_MISSING,
+    rng: np.random.Generator | None = None,
+    played: list[dict] | None = None,
 ) -> dict:
     """One row of DIAGNOSTIC_FIELDS for the agent as it is now (the update's quantities are nan
-    while its replay buffer is empty, as after RBFDQN.load without the buffer)."""
-    played = greedy_episodes(agent, episodes, past_limit=horizon(agent.config.gamma, max_missing))
+    while its replay buffer is empty, as after RBFDQN.load without the buffer).
+
+    played: the greedy episodes to read, as `greedy_episodes(agent, episodes, past_limit=horizon(gamma,
+    max_missing))` plays them (the default), for a caller that reads them again (`before_termination`)."""
+    if played is None:
+        played = greedy_episodes(agent, episodes, past_limit=horizon(agent.config.gamma, max_missing))
     if any(not e["extended"] and not e["terminated"] for e in played):
         warnings.warn(
             f"{agent.env_id}: its episodes end at a time limit that is not gym.make's TimeLimit wrapper, "
