@@ -3,15 +3,14 @@
     python data/results_table.py          # prints the markdown table
 
 Rows per task: our agents and SB3 SAC at cpu scale (the 100-episode final evaluation of each finished
-run, their mean over seeds with a Student-t 95% interval), the authors' recorded RBF-DQN runs (mean of
-their last 10 evaluations, or of the 10 evaluations up to the episode that matches our budget, averaged
-over their seeds) and the published 1M-step numbers. A planned row with no finished run says so.
+run, their mean over seeds with a Student-t 95% interval from 3 seeds on), the authors' recorded
+RBF-DQN runs (mean of their last 10 evaluations, or of the 10 evaluations up to the episode that
+matches our budget, averaged over their seeds) and the published 1M-step numbers. A planned row with
+no finished run says so.
 """
 
 from __future__ import annotations
 
-import csv
-import json
 import sys
 from pathlib import Path
 
@@ -19,6 +18,7 @@ import numpy as np
 
 DATA = Path(__file__).parent
 sys.path.insert(0, str(DATA.parent))
+from rbf_tutorial.run_dir import read_csv, read_json, read_text_csv  # noqa: E402
 from rbf_tutorial.stats import mean_interval  # noqa: E402
 
 # (label, glob of run directories under data/)
@@ -60,12 +60,8 @@ PUBLISHED = DATA / "published" / "fujimoto2018_table1.csv"
 
 
 def finished_runs(pattern: str) -> list[tuple[Path, dict]]:
-    runs = []
-    for root in sorted(DATA.glob(pattern)):
-        final = root / "final_evaluation.json"
-        if final.is_file():
-            runs.append((root, json.loads(final.read_text())))
-    return runs
+    finals = [(root, read_json(root / "final_evaluation.json")) for root in sorted(DATA.glob(pattern))]
+    return [(root, final) for root, final in finals if final is not None]
 
 
 def fmt_interval(values: list[float]) -> str:
@@ -82,10 +78,7 @@ def authors_rows(task: str) -> list[str]:
     rows = []
     for variant, label in (("vanilla", "authors' RBF-DQN"), ("per", "authors' RBF-DQN + PER")):
         files = sorted((DATA / "authors_rbf_dqn").glob(f"{prefix}_{variant}_seed*.csv"))
-        curves = [
-            np.array([[float(r["episode"]), float(r["eval_return"])] for r in csv.DictReader(f.open())])
-            for f in files
-        ]
+        curves = [np.array([[r["episode"], r["eval_return"]] for r in read_csv(f)]) for f in files]
         source = f"`authors_rbf_dqn/{prefix}_{variant}_seed*.csv`"
         if matching_episode is not None:
             at = [c[(c[:, 0] <= matching_episode)][-10:, 1].mean() for c in curves]
@@ -107,7 +100,7 @@ def authors_rows(task: str) -> list[str]:
 def published_rows(task: str) -> list[str]:
     name = task.split("-")[0]
     rows = []
-    for r in csv.DictReader(PUBLISHED.open()):
+    for r in read_text_csv(PUBLISHED):
         if r["task"] == name:
             spread = f" +- {float(r['std']):.1f}" if r["std"] else ""
             agent = f"{r['algorithm']} (Fujimoto et al. 2018)"
