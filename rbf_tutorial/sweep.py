@@ -498,6 +498,15 @@ def run_sweep(
             errors.pop(trial.name, None)
         if pending:
             errors |= _fit(sweep, folder, pending, cpus_per_trial, address, num_cpus, device, rung)
+            # Ray Tune stops its trials gracefully on SIGINT (Ctrl+C) and returns from fit: then some
+            # trial has neither got there nor failed, and no rung may be judged on its partial run
+            cut_short = [t for t in pending if t.name not in errors and not _reached(folder, t, rung)]
+            if cut_short:
+                _write_trials(folder, trials, errors, stopped)
+                raise KeyboardInterrupt(
+                    f"sweep interrupted: {len(cut_short)} trials did not reach "
+                    f"{'the end' if rung is None else f'the rung at {rung} steps'}"
+                )
         if rung is None:
             break
         alive = _promote(sweep, folder, alive, rung, errors)

@@ -395,6 +395,29 @@ def test_successive_halving_stops_the_worse_candidates_at_the_rung(tmp_path):
     assert again == {n: r["status"] for n, r in rows.items()}
 
 
+def test_an_interrupted_stage_judges_no_rung_and_stops_the_sweep(tmp_path, monkeypatch):
+    # Ray Tune answers Ctrl+C by stopping its trials and returning from fit; the sweep must not then
+    # promote on the partial runs and go on to the next stage (it did: a new Ray started)
+    import rbf_tutorial.sweep as sweep_module
+
+    calls = []
+    # a stage cut short at once: nothing ran, nothing failed
+    monkeypatch.setattr(sweep_module, "_fit", lambda *args: calls.append(args) or {})
+    sweep = Sweep(
+        tasks=["Pendulum-v1"],
+        variants=["vanilla"],
+        seeds=[0],
+        scale="quick",
+        points=[{}, {"lr": 3e-3}],
+        rungs=[200],
+    )
+    with pytest.raises(KeyboardInterrupt, match="2 trials did not reach the rung at 200 steps"):
+        run_sweep(sweep, tmp_path / "cut")
+    assert len(calls) == 1  # no second stage
+    with open(tmp_path / "cut" / "trials.csv", newline="") as f:
+        assert {row["status"] for row in csv.DictReader(f)} == {"unfinished"}
+
+
 def _fake_trial(folder, name, returns, status, overrides="{}", final=None):
     """A run directory written by hand (config, evaluations at 100, 200, ...; a final evaluation
     when final is given) and its trials.csv row."""

@@ -17,6 +17,9 @@ for root in map(Path, sys.argv[1:]):
         rows = [r for r in episodes if start <= r["step"] < start + 50_000]
         lengths = [r["length"] for r in rows]
         evals = [r["mean_length"] for r in greedy if start < r["step"] <= start + 50_000]
-        print(f"  {start // 1000:3d}k-{start // 1000 + 50}k: epsilon {rows[-1]['epsilon']:.2f}, training episodes "
-              f"{sum(lengths) / len(lengths):.0f} steps ({sum(n >= 1000 for n in lengths)} of {len(lengths)} full)"
-              + (f", greedy {sum(evals) / len(evals):.0f}" if evals else ""))
+        full = sum(n >= 1000 for n in lengths)
+        print(
+            f"  {start // 1000:3d}k-{start // 1000 + 50}k: epsilon {rows[-1]['epsilon']:.2f}, "
+            f"training episodes {sum(lengths) / len(lengths):.0f} steps ({full} of {len(lengths)} full)"
+            + (f", greedy {sum(evals) / len(evals):.0f}" if evals else "")
+        )

@@ -1,4 +1,4 @@
-"""How much of PER's sampling goes to the transitions just before a fall: python replay_share.py BUFFER.npz ...
+"""How much of PER's sampling goes to the transitions just before a fall: python replay_share.py BUFFER.npz
 
 A run's replay buffer at its end (RUN_DIR/checkpoints/last.buffer.npz, written with every checkpoint; not
 committed: 25 MB each). Its `priorities` are the sum-tree's leaves, p_i^alpha, so a set of transitions is
@@ -21,5 +21,7 @@ for path in sys.argv[1:]:
         following = i if terminated[i] else following
         to_end[i] = following - i if following != np.iinfo(np.int64).max else following
     before = to_end <= 50
-    print(f"{path}: terminal transitions {terminated.mean():.4f} of the buffer; within 50 steps before one "
-          f"{before.mean():.3f} of the buffer, {leaves[before].sum() / leaves.sum():.3f} of the sampling")
+    print(
+        f"{path}: terminal transitions {terminated.mean():.4f} of the buffer; within 50 steps before one "
+        f"{before.mean():.3f} of the buffer, {leaves[before].sum() / leaves.sum():.3f} of the sampling"
+    )
