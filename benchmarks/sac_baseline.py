@@ -13,6 +13,8 @@ of our run directories that the report and the plots read:
         config.json               SAC's hyperparameters (SB3 defaults) and the protocol
         run.json                  task, seed, steps, threads, versions
         evaluations.csv           step, wall_seconds, train_seconds, mean/std/min/max return, episodes
+        episodes.csv              step, episode, return, length of every training episode (SAC's own
+                                  stochastic actions), as our runs' episodes.csv
         final_evaluation.json     final_mean_return, final_std_return over 100 episodes
         checkpoints/last.zip      model and replay buffer at the last evaluation (resume continues)
 
@@ -65,6 +67,7 @@ def train(task: str, seed: int, steps: int, out: Path, eval_every: int, eval_epi
         raise SystemExit(f"{root} exists: continue it with --resume or choose another --out")
     root.mkdir(parents=True, exist_ok=True)
     rows: list[dict] = []
+    episodes: list[dict] = []  # the training episodes, as our runs log them
     env = make_env(task)
     if resume and checkpoint.is_file():
         model = SAC.load(checkpoint, env=env, device="cpu")
@@ -73,6 +76,11 @@ def train(task: str, seed: int, steps: int, out: Path, eval_every: int, eval_epi
         rows = [
             {k: int(v) if k in INTEGER_FIELDS else v for k, v in r.items()}
             for r in read_csv(root / "evaluations.csv")
+            if r["step"] <= done
+        ]
+        episodes = [
+            {k: int(v) if k != "return" else v for k, v in r.items()}
+            for r in read_csv(root / "episodes.csv")
             if r["step"] <= done
         ]
         seconds = rows[-1]["train_seconds"] if rows else 0.0
@@ -110,6 +118,16 @@ def train(task: str, seed: int, steps: int, out: Path, eval_every: int, eval_epi
 
         def _on_step(self) -> bool:
             step = self.num_timesteps
+            for info in self.locals["infos"]:  # SB3's Monitor wrapper reports each finished episode
+                if "episode" in info:
+                    episodes.append(
+                        {
+                            "step": step,
+                            "episode": len(episodes) + 1,
+                            "return": float(info["episode"]["r"]),
+                            "length": int(info["episode"]["l"]),
+                        }
+                    )
             if step % eval_every and step != steps:
                 return True
             t = time.perf_counter()
@@ -132,6 +150,7 @@ def train(task: str, seed: int, steps: int, out: Path, eval_every: int, eval_epi
             # place: a resume keeps only the rows up to the model's step, so a kill anywhere
             # repeats at most one evaluation and never pairs a model with another step's buffer
             write_csv(root / "evaluations.csv", EVAL_FIELDS, rows)
+            write_csv(root / "episodes.csv", ["step", "episode", "return", "length"], episodes)
             self.model.save_replay_buffer(buffer.with_suffix(".tmp.pkl"))
             os.replace(buffer.with_suffix(".tmp.pkl"), buffer)
             self.model.save(checkpoint.with_suffix(".tmp.zip"))
@@ -140,6 +159,7 @@ def train(task: str, seed: int, steps: int, out: Path, eval_every: int, eval_epi
             return True
 
     model.learn(steps - done, callback=Evaluate(), reset_num_timesteps=done == 0)
+    write_csv(root / "episodes.csv", ["step", "episode", "return", "length"], episodes)
     final = greedy_returns(model, task, seed, 100)
     write_json(
         root / "final_evaluation.json",
