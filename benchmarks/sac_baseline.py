@@ -38,6 +38,8 @@ from rbf_tutorial import make_env, preset
 from rbf_tutorial.run_dir import EVAL_FIELDS, INTEGER_FIELDS, read_csv, write_csv, write_json
 from rbf_tutorial.sweep import versions
 
+EPISODE_COLUMNS = ["step", "episode", "return", "length"]  # of our runs' episodes.csv, the ones SAC has
+
 
 def greedy_returns(model, task: str, seed: int, episodes: int) -> np.ndarray:
     """Returns of `episodes` greedy episodes from the evaluation seeds of RBFDQN.evaluate."""
@@ -79,7 +81,7 @@ def train(task: str, seed: int, steps: int, out: Path, eval_every: int, eval_epi
             if r["step"] <= done
         ]
         episodes = [
-            {k: int(v) if k != "return" else v for k, v in r.items()}
+            {k: int(v) if k in INTEGER_FIELDS else v for k, v in r.items()}
             for r in read_csv(root / "episodes.csv")
             if r["step"] <= done
         ]
@@ -150,7 +152,7 @@ def train(task: str, seed: int, steps: int, out: Path, eval_every: int, eval_epi
             # place: a resume keeps only the rows up to the model's step, so a kill anywhere
             # repeats at most one evaluation and never pairs a model with another step's buffer
             write_csv(root / "evaluations.csv", EVAL_FIELDS, rows)
-            write_csv(root / "episodes.csv", ["step", "episode", "return", "length"], episodes)
+            write_csv(root / "episodes.csv", EPISODE_COLUMNS, episodes)
             self.model.save_replay_buffer(buffer.with_suffix(".tmp.pkl"))
             os.replace(buffer.with_suffix(".tmp.pkl"), buffer)
             self.model.save(checkpoint.with_suffix(".tmp.zip"))
@@ -159,7 +161,7 @@ def train(task: str, seed: int, steps: int, out: Path, eval_every: int, eval_epi
             return True
 
     model.learn(steps - done, callback=Evaluate(), reset_num_timesteps=done == 0)
-    write_csv(root / "episodes.csv", ["step", "episode", "return", "length"], episodes)
+    write_csv(root / "episodes.csv", EPISODE_COLUMNS, episodes)
     final = greedy_returns(model, task, seed, 100)
     write_json(
         root / "final_evaluation.json",
