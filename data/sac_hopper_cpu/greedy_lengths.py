@@ -7,15 +7,16 @@ no evaluation uses, and prints each one's return, length (1000 = no fall) and fo
 
 import argparse
 
-import gymnasium as gym
 from stable_baselines3 import SAC
+
+from rbf_tutorial.envs import make_env
 
 parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
 parser.add_argument("checkpoints", nargs="+")
 parser.add_argument("--episodes", type=int, default=3)
 args = parser.parse_args()
 for path in args.checkpoints:
-    model, env = SAC.load(path, device="cpu"), gym.make("Hopper-v5")
+    model, env = SAC.load(path, device="cpu"), make_env("Hopper-v5")
     for i in range(args.episodes):
         obs, _ = env.reset(seed=99_000 + i)
         start, total, length, done = env.unwrapped.data.qpos[0], 0.0, 0, False
