@@ -1,6 +1,7 @@
 """The README's results table, made from the files in this folder: every cell names the file it comes from.
 
     python data/results_table.py          # prints the markdown table
+    python data/results_table.py --write  # replaces the table in README.md with it
 
 Rows per task: our agents and SB3 SAC at cpu scale (the 100-episode final evaluation of each finished
 run, their mean over seeds with a Student-t 95% interval from 3 seeds on), the authors' recorded
@@ -144,5 +145,26 @@ def table() -> str:
     return "\n".join(lines)
 
 
+def write_readme(readme: Path = DATA.parent / "README.md") -> bool:
+    """Replace the results table in README.md (the block of lines that starts with this table's header)
+    with today's; returns whether the file changed."""
+    text = readme.read_text()
+    header = table().split("\n", 1)[0]
+    start = text.find(header + "\n")
+    if start < 0:
+        raise SystemExit(f"{readme}: no line {header!r} to replace; paste the table once by hand")
+    end = start
+    while end < len(text) and text.startswith("|", end):
+        end = text.find("\n", end) + 1 or len(text)
+    new = text[:start] + table() + "\n" + text[end:]
+    readme.write_text(new)
+    return new != text
+
+
 if __name__ == "__main__":
-    print(table())
+    if sys.argv[1:] == ["--write"]:
+        print("README.md updated" if write_readme() else "README.md already up to date")
+    elif sys.argv[1:]:
+        raise SystemExit(f"unknown arguments {sys.argv[1:]}: accepted are none (print) or --write")
+    else:
+        print(table())
