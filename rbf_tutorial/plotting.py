@@ -1,7 +1,9 @@
 """Plots of learning curves: mean (or interquartile mean) and a 95% confidence band over seeds.
 
 Curves are arrays [K, 2] of (step, mean greedy return); `run_dir.load_curves` reads them from run
-directories. Nothing here reads or writes run files except the PNG it is asked to save.
+directories. The first column may be anything measured at each evaluation, training hours for example:
+the seeds are then averaged at equal evaluation indices and drawn at the seeds' mean of that column.
+Nothing here reads or writes run files except the PNG it is asked to save.
 """
 
 from __future__ import annotations
@@ -15,9 +17,11 @@ import numpy as np
 def mean_and_ci(curves: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """curves: [K_i, 2] arrays of (step, return) -> (steps, mean, 95% half-width) on common steps.
 
-    The half-width is Student's t: t_{0.975, n-1} * std / sqrt(n) over the n seeds (0 for one seed)."""
+    The half-width is Student's t: t_{0.975, n-1} * std / sqrt(n) over the n seeds (0 for one seed).
+    `steps` is the seeds' mean of the first column over the first min K_i evaluations (the steps
+    themselves when every seed evaluates at the same steps)."""
     length = min(len(c) for c in curves)
-    steps = curves[0][:length, 0]
+    steps = np.mean([c[:length, 0] for c in curves], axis=0)
     values = np.stack([c[:length, 1] for c in curves])
     mean = values.mean(0)
     if len(curves) < 2:
@@ -33,11 +37,12 @@ def iqm_and_ci(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """curves: [K_i, 2] arrays of (step, return) -> (steps, IQM, low, high) on common steps: at each
     step the interquartile mean over seeds with a bootstrap 95% percentile interval over seeds
-    (`stats.stratified_interval`, one stratum), as Agarwal et al. (2021) draw them."""
+    (`stats.stratified_interval`, one stratum), as Agarwal et al. (2021) draw them. `steps` as in
+    `mean_and_ci`."""
     from .stats import stratified_interval
 
     length = min(len(c) for c in curves)
-    steps = curves[0][:length, 0]
+    steps = np.mean([c[:length, 0] for c in curves], axis=0)
     values = np.stack([c[:length, 1] for c in curves])  # [seeds, K]
     intervals = [stratified_interval(values[:, k], n_resamples=n_resamples, seed=seed) for k in range(length)]
     return (

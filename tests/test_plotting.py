@@ -16,6 +16,15 @@ def test_mean_and_ci_against_the_formula():
     np.testing.assert_allclose(half, 12.706204736 * np.std([1.0, 3.0], ddof=1) / np.sqrt(2))
 
 
+def test_mean_and_ci_draws_a_measured_axis_at_the_seeds_mean():
+    # against training hours: each seed's hours differ, the band is taken at equal evaluation indices
+    a = np.array([[0.5, 1.0], [1.0, 3.0], [1.5, 5.0]])
+    b = np.array([[0.7, 3.0], [1.6, 5.0]])
+    hours, mean, _ = mean_and_ci([a, b])
+    np.testing.assert_allclose(hours, [(0.5 + 0.7) / 2, (1.0 + 1.6) / 2])
+    np.testing.assert_allclose(mean, [2.0, 4.0])
+
+
 def test_learning_curve_png_leaves_the_backend_alone(tmp_path):
     rows = [dict.fromkeys(EVAL_FIELDS, 0) | {"step": s, "mean_return": -1000 + s} for s in (100, 200, 300)]
     write_csv(tmp_path / "evaluations.csv", EVAL_FIELDS, rows)
