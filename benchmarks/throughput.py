@@ -3,6 +3,7 @@ cpu-scale `rainbow` and `vanilla` agents against stable-baselines3 SAC (its defa
 step per environment step), same thread count, same run.
 
     python benchmarks/throughput.py [--tasks Pendulum-v1 Hopper-v5] [--steps 1500] [--warmup 500]
+    python benchmarks/throughput.py --tasks Hopper-v5 --variants vanilla rainbow dist_double_per_noisy
 
 Evaluation is switched off for all three; the clock runs over `--steps` steps after `--warmup`
 steps (so that every agent is updating). Writes data/benchmarks/throughput.csv.
@@ -54,16 +55,22 @@ def main() -> None:
     parser.add_argument("--tasks", nargs="+", default=["Pendulum-v1", "Hopper-v5"])
     parser.add_argument("--steps", type=int, default=1500)
     parser.add_argument("--warmup", type=int, default=500)
+    parser.add_argument(
+        "--variants", nargs="+", default=["vanilla", "rainbow"], help="our variants (rbf_tutorial.VARIANTS)"
+    )
     parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
     parser.add_argument("--out", default="data/benchmarks/throughput.csv")
     args = parser.parse_args()
+    for task in args.tasks:  # bad names fail here, with the accepted ones, before any timing
+        for variant in args.variants:
+            preset(task, variant, "cpu")
     if args.threads:
         torch.set_num_threads(args.threads)
     print(f"torch threads: {torch.get_num_threads()} (all agents)")
     rows = []
     for task in args.tasks:
         results = {"SB3 SAC (defaults)": sac(task, args.steps, args.warmup)}
-        for variant in ("vanilla", "rainbow"):
+        for variant in args.variants:
             results[f"RBF-DQN {variant} (cpu)"] = ours(task, variant, args.steps, args.warmup)
         for name, sps in results.items():
             ratio = sps / results["SB3 SAC (defaults)"]
