@@ -59,11 +59,14 @@ def plot_learning_curves(
     ax=None,
     threshold: float | None = None,
     center: str = "mean",
+    band_min_seeds: int = 1,
 ):
-    """curves: label -> one [K, 2] array of (step, return) per seed. Returns the matplotlib Axes.
+    """curves: label -> one [K, 2] array of (step, return) per seed (or of (training hours, return),
+    any measured x: see the module's docstring). Returns the matplotlib Axes.
 
     center: 'mean' (band: Student-t 95% interval) or 'iqm' (interquartile mean, band: bootstrap 95%
-    interval over seeds)."""
+    interval over seeds). band_min_seeds: draw a label's band only with at least that many seeds (with
+    2 seeds the t factor is 12.7 and the band says little)."""
     if center not in ("mean", "iqm"):
         raise ValueError(f"center must be 'mean' or 'iqm', got {center!r}")
     if ax is None:
@@ -81,7 +84,8 @@ def plot_learning_curves(
             steps, middle, half = mean_and_ci(seeds)
             low, high = middle - half, middle + half
         ax.plot(steps, middle, label=f"{label} ({len(seeds)} seed{'s' if len(seeds) > 1 else ''})")
-        ax.fill_between(steps, low, high, alpha=0.25)
+        if len(seeds) >= band_min_seeds:
+            ax.fill_between(steps, low, high, alpha=0.25)
     if threshold is not None:
         ax.axhline(threshold, color="grey", ls="--", lw=1, label=f"{threshold:g}")
     ax.set_xlabel("environment steps")

@@ -69,3 +69,17 @@ def test_plot_learning_curves_draws_the_iqm_band_and_refuses_other_centers():
     assert np.isclose(band.min(), low.min()) and np.isclose(band.max(), high.max())
     with pytest.raises(ValueError, match="center must be 'mean' or 'iqm'"):
         plot_learning_curves({"a": curves}, ax=Figure().subplots(), center="median")
+
+
+def test_plot_learning_curves_leaves_out_the_bands_of_too_few_seeds():
+    from matplotlib.figure import Figure
+
+    from rbf_tutorial.plotting import plot_learning_curves
+
+    two = [np.array([[1.0, 1.0], [2.0, 2.0]]), np.array([[1.0, 3.0], [2.0, 4.0]])]
+    three = [*two, np.array([[1.0, 5.0], [2.0, 6.0]])]
+    ax = plot_learning_curves({"two": two, "three": three}, ax=Figure().subplots(), band_min_seeds=3)
+    assert len(ax.lines) == 2 and len(ax.collections) == 1  # both means, one band: the 3 seeds'
+    band = ax.collections[0].get_paths()[0].vertices[:, 1]
+    half = 4.302652730 * 2.0 / np.sqrt(3)  # t_0.975 with 2 degrees of freedom x std 2 / sqrt(3)
+    np.testing.assert_allclose([band.min(), band.max()], [3.0 - half, 4.0 + half])  # the 3 seeds' band
