@@ -152,7 +152,7 @@ def test_vanilla_learns_pendulum():
 
 
 def test_bf16_matmul_precision_is_close_to_float32_and_scoped():
-    from rbf_tutorial.networks import matmul_precision
+    from rbf_tutorial.networks import cpu_has_bf16_units, matmul_precision
 
     agent = RBFDQN(
         toy_config(matmul_precision="bf16", value_hidden=(256,), n_centroids=32), TargetReach(), seed=0
@@ -166,8 +166,14 @@ def test_bf16_matmul_precision_is_close_to_float32_and_scoped():
     with torch.no_grad():
         q_bf16, q_f32 = agent.online.q(obs, actions), exact.online.q(obs, actions)
         v_bf16, v_f32 = agent.online.values(obs), exact.online.values(obs)
-    # the MLPs run with bfloat16 inside: close to float32, not equal; the kernel stays float32
-    assert 0 < (v_bf16 - v_f32).abs().max() <= 2e-2 * v_f32.abs().max()
+    # the MLPs run with bfloat16 inside: close to float32, not equal; the kernel stays float32. On a
+    # CPU without bf16 units (AVX-512 BF16 or AMX) oneDNN has no bf16 kernel and the products stay
+    # float32: then the two agree exactly
+    difference = (v_bf16 - v_f32).abs().max()
+    if cpu_has_bf16_units():
+        assert 0 < difference <= 2e-2 * v_f32.abs().max()
+    else:
+        assert difference == 0
     assert (q_bf16 - q_f32).abs().max() <= 2e-2 * v_f32.abs().max()
     with matmul_precision("bf16"):
         assert torch.backends.mkldnn.matmul.fp32_precision == "bf16"
