@@ -61,6 +61,20 @@ INTEGER_FIELDS = {"step", "episode", "length", "episodes"}
 
 
 # ---------------------------------------------------------------------- files
+def cpu_model() -> str:
+    """The CPU's model name (Linux: /proc/cpuinfo), else platform.processor(), else 'unknown'."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    import platform
+
+    return platform.processor() or "unknown"
+
+
 def write_csv(path: str | os.PathLike, fields: list[str], rows: list[dict]) -> Path:
     """Write rows atomically: a temporary file, then a rename."""
     path = Path(path)

@@ -9,6 +9,7 @@ import shutil
 import mediapy
 import numpy as np
 import pytest
+import torch
 from toy_envs import TargetReach, files_under, read_rows, toy_config
 
 import rbf_tutorial.run_dir as run_dir_module
@@ -177,8 +178,12 @@ def test_learn_writes_exactly_the_files_of_a_run(toy_run):
         "env_id": "TargetReach-v0",
         "seed": 2,
         "device": "cpu",
+        "matmul_precision": agent.online.precision,  # 'auto' as resolved on this CPU
+        "cpu": run_dir_module.cpu_model(),
+        "torch": torch.__version__,
         "total_steps": 120,
     }
+    assert agent.online.precision in ("bf16", "float32") and run_dir_module.cpu_model()
 
 
 def test_cli_and_python_api_write_the_same_run(tmp_path, monkeypatch):
