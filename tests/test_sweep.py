@@ -200,13 +200,13 @@ def test_a_crashing_trial_is_reported_and_the_others_finish(tmp_path):
             seeds=[0],
             scale="quick",
             final_episodes=2,
-            overrides={"lr": [2.5e-4, 1e30], "lr_location": [1e30]},
+            overrides={"lr": [2.5e-4, 1e30]},  # only the second trial is set to diverge
         ),
         tmp_path / "crash",
     )
     by_lr = {json.loads(r["overrides"])["lr"]: r for r in rows}
     assert by_lr[1e30]["status"] == "errored" and "TrainingDiverged" in by_lr[1e30]["error"], by_lr
-    assert by_lr[2.5e-4]["status"] == "finished"
+    assert by_lr[2.5e-4]["status"] == "finished", by_lr[2.5e-4]
 
 
 @pytest.mark.parametrize(
