@@ -148,15 +148,15 @@ def table() -> str:
 def write_readme(readme: Path = DATA.parent / "README.md") -> bool:
     """Replace the results table in README.md (the block of lines that starts with this table's header)
     with today's; returns whether the file changed."""
-    text = readme.read_text()
-    header = table().split("\n", 1)[0]
+    text, today = readme.read_text(), table()
+    header = today.split("\n", 1)[0]
     start = text.find(header + "\n")
     if start < 0:
         raise SystemExit(f"{readme}: no line {header!r} to replace; paste the table once by hand")
     end = start
     while end < len(text) and text.startswith("|", end):
         end = text.find("\n", end) + 1 or len(text)
-    new = text[:start] + table() + "\n" + text[end:]
+    new = text[:start] + today + "\n" + text[end:]
     readme.write_text(new)
     return new != text
 

@@ -8,11 +8,16 @@ import pytest
 REPO = Path(__file__).parent.parent
 
 
-def test_readme_table_is_made_from_data():
+def results_table():
+    """data/results_table.py as a module (it is a script, not part of the package)."""
     spec = importlib.util.spec_from_file_location("results_table", REPO / "data" / "results_table.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
-    table = module.table()
+    return module
+
+
+def test_readme_table_is_made_from_data():
+    table = results_table().table()
     assert table.count("\n") > 20  # every task has rows
     assert table in (REPO / "README.md").read_text(), (
         "README.md's results table is out of date: paste the output of `python data/results_table.py`"
@@ -20,9 +25,7 @@ def test_readme_table_is_made_from_data():
 
 
 def test_write_readme_replaces_only_the_table(tmp_path):
-    spec = importlib.util.spec_from_file_location("results_table", REPO / "data" / "results_table.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = results_table()
     table = module.table()
     header = table.split("\n", 1)[0]
     readme = tmp_path / "README.md"
