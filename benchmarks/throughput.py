@@ -6,7 +6,8 @@ step per environment step), same thread count, same run.
     python benchmarks/throughput.py --tasks Hopper-v5 --variants vanilla rainbow dist_double_per_noisy
 
 Evaluation is switched off for all three; the clock runs over `--steps` steps after `--warmup`
-steps (so that every agent is updating). Writes data/benchmarks/throughput.csv.
+steps (so that every agent is updating). Writes data/benchmarks/throughput.csv (`--out`), with the
+CPU's model in each row (speeds and the matrix products' precision depend on it).
 """
 
 from __future__ import annotations
@@ -19,7 +20,8 @@ from pathlib import Path
 import torch
 
 from rbf_tutorial import RBFDQN, make_env, preset
-from rbf_tutorial.run_dir import write_csv
+from rbf_tutorial.networks import cpu_has_bf16_units
+from rbf_tutorial.run_dir import cpu_model, write_csv
 
 
 def ours(task: str, variant: str, steps: int, warmup: int) -> float:
@@ -66,7 +68,8 @@ def main() -> None:
             preset(task, variant, "cpu")
     if args.threads:
         torch.set_num_threads(args.threads)
-    print(f"torch threads: {torch.get_num_threads()} (all agents)")
+    cpu = f"{cpu_model()} ({'with' if cpu_has_bf16_units() else 'without'} bf16 units)"
+    print(f"torch threads: {torch.get_num_threads()} (all agents); CPU: {cpu}")
     rows = []
     for task in args.tasks:
         results = {"SB3 SAC (defaults)": sac(task, args.steps, args.warmup)}
@@ -82,6 +85,7 @@ def main() -> None:
                     "ratio_to_sac": round(ratio, 2),
                     "threads": torch.get_num_threads(),
                     "timed_steps": args.steps,
+                    "cpu": cpu,
                 }
             )
             print(f"{task:<14}{name:<26}{sps:>8.1f} steps/s  {ratio:>5.2f}x SAC", flush=True)
