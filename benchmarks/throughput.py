@@ -20,7 +20,7 @@ from pathlib import Path
 import torch
 
 from rbf_tutorial import RBFDQN, make_env, preset
-from rbf_tutorial.networks import cpu_has_bf16_units
+from rbf_tutorial.networks import cpu_bf16_units
 from rbf_tutorial.run_dir import cpu_model, write_csv
 
 
@@ -68,7 +68,7 @@ def main() -> None:
             preset(task, variant, "cpu")
     if args.threads:
         torch.set_num_threads(args.threads)
-    cpu = f"{cpu_model()} ({'with' if cpu_has_bf16_units() else 'without'} bf16 units)"
+    cpu = f"{cpu_model()}, bf16 units: {cpu_bf16_units()}"
     print(f"torch threads: {torch.get_num_threads()} (all agents); CPU: {cpu}")
     rows = []
     for task in args.tasks:

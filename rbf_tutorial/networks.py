@@ -18,9 +18,23 @@ from .rbf import greedy_action, rbf_q
 
 
 @functools.cache
+def cpu_bf16_units() -> str:
+    """Which units of this CPU multiply bfloat16 matrices: 'AMX and AVX-512 BF16', 'AVX-512 BF16', 'AMX'
+    or 'none' (run.json records it: the bf16 kernels, and so a run's arithmetic, can differ by them)."""
+    units = [
+        name
+        for name, present in (
+            ("AMX", torch.cpu._is_amx_tile_supported()),
+            ("AVX-512 BF16", torch.cpu._is_avx512_bf16_supported()),
+        )
+        if present
+    ]
+    return " and ".join(units) or "none"
+
+
 def cpu_has_bf16_units() -> bool:
     """True when this CPU multiplies bfloat16 matrices in hardware (AVX-512 BF16 or AMX)."""
-    return bool(torch.cpu._is_avx512_bf16_supported() or torch.cpu._is_amx_tile_supported())
+    return cpu_bf16_units() != "none"
 
 
 def resolve_matmul_precision(precision: str) -> str:

@@ -63,15 +63,22 @@ INTEGER_FIELDS = {"step", "episode", "length", "episodes"}
 
 # ---------------------------------------------------------------------- files
 def cpu_model() -> str:
-    """The CPU's model name (Linux: /proc/cpuinfo), else platform.processor(), else 'unknown'."""
+    """The CPU's model name with its family and model numbers (Linux: /proc/cpuinfo; a name like
+    'AMD EPYC' covers several generations), else platform.processor(), else 'unknown'."""
+    fields = {}
     try:
         with open("/proc/cpuinfo") as f:
             for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
+                key, _, value = line.partition(":")
+                if not key.strip():
+                    break  # the end of the first processor's block
+                fields.setdefault(key.strip(), value.strip())
     except OSError:
         pass
-    return platform.processor() or "unknown"
+    if "model name" not in fields:
+        return platform.processor() or "unknown"
+    numbers = [f"{key} {fields[key]}" for key in ("cpu family", "model") if key in fields]
+    return fields["model name"] + (f" ({', '.join(numbers)})" if numbers else "")
 
 
 def write_csv(path: str | os.PathLike, fields: list[str], rows: list[dict]) -> Path:

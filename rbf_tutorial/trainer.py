@@ -23,6 +23,7 @@ from .agent import Agent
 from .checkpoint import buffer_path, read_checkpoint
 from .config import Config
 from .errors import CheckpointError, ConfigError, TrainingDiverged
+from .networks import cpu_bf16_units
 from .run_dir import RunDirectory, cpu_model
 
 
@@ -78,6 +79,7 @@ def train(
         info = {"env_id": agent.env_id, "seed": agent.seed, "device": str(agent.device)}
         # what 'auto' became here, and on which CPU: the same config runs bf16 or float32 products by CPU
         info |= {"matmul_precision": agent.online.precision, "cpu": cpu_model(), "torch": torch.__version__}
+        info["cpu_bf16_units"] = cpu_bf16_units()  # which units, if any, beside the CPU's name
         run.start(config, info | {"total_steps": total_timesteps}, resume)
     books = _Bookkeeping(agent, run, clock, total_timesteps, progress_bar)
 

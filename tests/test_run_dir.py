@@ -15,6 +15,7 @@ from toy_envs import TargetReach, files_under, read_rows, toy_config
 import rbf_tutorial.run_dir as run_dir_module
 from rbf_tutorial import RBFDQN, Config, RunDirectoryError, preset
 from rbf_tutorial.cli import main
+from rbf_tutorial.networks import cpu_bf16_units
 from rbf_tutorial.run_dir import (
     EPISODE_FIELDS,
     EVAL_FIELDS,
@@ -180,10 +181,23 @@ def test_learn_writes_exactly_the_files_of_a_run(toy_run):
         "device": "cpu",
         "matmul_precision": agent.online.precision,  # 'auto' as resolved on this CPU
         "cpu": run_dir_module.cpu_model(),
+        "cpu_bf16_units": cpu_bf16_units(),
         "torch": torch.__version__,
         "total_steps": 120,
     }
     assert agent.online.precision in ("bf16", "float32") and run_dir_module.cpu_model()
+
+
+def test_cpu_model_names_the_first_processor_with_its_family_and_model(tmp_path, monkeypatch):
+    cpuinfo = tmp_path / "cpuinfo"
+    block = "processor\t: {n}\ncpu family\t: 26\nmodel\t\t: {model}\nmodel name\t: AMD EPYC\n\n"
+    cpuinfo.write_text(block.format(n=0, model=2) + block.format(n=1, model=9))
+    real_open = open
+    fake_open = lambda path, *args, **kwargs: real_open(cpuinfo, *args, **kwargs)  # noqa: E731
+    monkeypatch.setattr(run_dir_module, "open", fake_open, raising=False)
+    assert run_dir_module.cpu_model() == "AMD EPYC (cpu family 26, model 2)"
+    cpuinfo.write_text("processor\t: 0\nmodel name\t: Some CPU\n")  # no family or model lines
+    assert run_dir_module.cpu_model() == "Some CPU"
 
 
 def test_cli_and_python_api_write_the_same_run(tmp_path, monkeypatch):
