@@ -38,6 +38,7 @@ OURS = {
     "Hopper-v5": [
         ("RBF-DQN vanilla", "hopper_cpu_search/runs/Hopper-v5_vanilla_cpu_lr=0.0003_lr_location=3e-05_seed0"),
         ("RBF-DQN vanilla", "hopper_cpu_confirm_vanilla/runs/*_seed*"),
+        ("RBF-DQN vanilla, float32 products", "hopper_cpu_confirm_vanilla_float32/runs/*_seed*"),
         ("Rainbow RBF-DQN", "hopper_cpu_confirm_rainbow/runs/*_seed*"),
         ("SB3 SAC", "sac_hopper_cpu/runs/Hopper-v5_sac_seed*"),
     ],
