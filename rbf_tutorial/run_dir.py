@@ -1,7 +1,8 @@
 """The run directory: every file a training run writes, how it is written, and how it is read back.
 
     config.json             the Config (variant and scale included)
-    run.json                environment id, seed, device, the run's total steps
+    run.json                environment id, seed, device, the run's total steps, the matrix products'
+                            precision, the CPU (name, family, model, bf16 units) and torch's version
     evaluations.csv         one row per periodic evaluation: step, seconds, mean/std/min/max return
     episodes.csv            one row per training episode: return, length, epsilon, loss, speed
     checkpoints/last.pt     the latest checkpoint, written at an episode end (resume continues exactly)

@@ -191,13 +191,39 @@ def test_learn_writes_exactly_the_files_of_a_run(toy_run):
 def test_cpu_model_names_the_first_processor_with_its_family_and_model(tmp_path, monkeypatch):
     cpuinfo = tmp_path / "cpuinfo"
     block = "processor\t: {n}\ncpu family\t: 26\nmodel\t\t: {model}\nmodel name\t: AMD EPYC\n\n"
-    cpuinfo.write_text(block.format(n=0, model=2) + block.format(n=1, model=9))
+    cpuinfo.write_text(block.format(n=0, model=2) + block.format(n=1, model=9))  # the first block counts
     real_open = open
     fake_open = lambda path, *args, **kwargs: real_open(cpuinfo, *args, **kwargs)  # noqa: E731
     monkeypatch.setattr(run_dir_module, "open", fake_open, raising=False)
     assert run_dir_module.cpu_model() == "AMD EPYC (cpu family 26, model 2)"
     cpuinfo.write_text("processor\t: 0\nmodel name\t: Some CPU\n")  # no family or model lines
     assert run_dir_module.cpu_model() == "Some CPU"
+    # a first block without a model name: the platform's answer, not the second block's name
+    cpuinfo.write_text("processor\t: 0\n\nprocessor\t: 1\nmodel name\t: Second CPU\n")
+    monkeypatch.setattr(run_dir_module.platform, "processor", lambda: "from platform")
+    assert run_dir_module.cpu_model() == "from platform"
+
+
+@pytest.mark.parametrize(
+    "amx, avx512_bf16, expected",
+    [
+        (True, True, "AMX and AVX-512 BF16"),
+        (False, True, "AVX-512 BF16"),
+        (True, False, "AMX"),
+        (False, False, "none"),
+    ],
+)
+def test_cpu_bf16_units_names_each_kind_the_cpu_has(monkeypatch, amx, avx512_bf16, expected):
+    from rbf_tutorial import networks
+
+    monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda: amx)
+    monkeypatch.setattr(torch.cpu, "_is_avx512_bf16_supported", lambda: avx512_bf16)
+    networks.cpu_bf16_units.cache_clear()
+    try:
+        assert networks.cpu_bf16_units() == expected
+        assert networks.cpu_has_bf16_units() == (expected != "none")
+    finally:
+        networks.cpu_bf16_units.cache_clear()  # the next caller sees this CPU again
 
 
 def test_cli_and_python_api_write_the_same_run(tmp_path, monkeypatch):
