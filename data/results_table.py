@@ -40,6 +40,7 @@ OURS = {
         ("RBF-DQN vanilla", "hopper_cpu_confirm_vanilla/runs/*_seed*"),
         ("RBF-DQN vanilla, float32 products", "hopper_cpu_confirm_vanilla_float32/runs/*_seed*"),
         ("Rainbow RBF-DQN", "hopper_cpu_confirm_rainbow/runs/*_seed*"),
+        ("Rainbow RBF-DQN, float32 products", "hopper_cpu_confirm_rainbow_float32/runs/*_seed*"),
         ("SB3 SAC", "sac_hopper_cpu/runs/Hopper-v5_sac_seed*"),
     ],
     "HalfCheetah-v5": [
