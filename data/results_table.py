@@ -41,6 +41,7 @@ OURS = {
         ("RBF-DQN vanilla, float32 products", "hopper_cpu_confirm_vanilla_float32/runs/*_seed*"),
         ("Rainbow RBF-DQN", "hopper_cpu_confirm_rainbow/runs/*_seed*"),
         ("Rainbow RBF-DQN, float32 products", "hopper_cpu_confirm_rainbow_float32/runs/*_seed*"),
+        ("Rainbow RBF-DQN, float32 products", "hopper_cpu_confirm_rainbow_float32_more/runs/*_seed*"),
         ("SB3 SAC", "sac_hopper_cpu/runs/Hopper-v5_sac_seed*"),
     ],
     "HalfCheetah-v5": [
@@ -126,6 +127,7 @@ def table() -> str:
             merged.setdefault(label, []).extend(finished_runs(pattern))
             patterns.setdefault(label, []).append(f"`{pattern.split('/runs/')[0]}/`")
         for label, runs in merged.items():
+            runs.sort(key=lambda run: int(run[0].name.rsplit("_seed", 1)[1]))  # seed order across folders
             cell = f"| {task if first else ''} | {label} | "
             first = False
             if not runs:
