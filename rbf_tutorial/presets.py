@@ -90,8 +90,9 @@ CPU_STEPS = {
 }
 # cpu scale's learning rates where a measured search replaced the paper's (DESIGN.md 8.32): the paper's
 # rates are tuned for its 1M to 2M steps and its larger networks; within a cpu budget of 200k steps they
-# leave Hopper standing still.
+# leave Hopper standing still, and within 100k LunarLander hovering.
 CPU_RATES: dict[str, dict] = {
+    "LunarLanderContinuous-v3": dict(lr=3e-4, lr_location=3e-5),
     "Hopper-v5": dict(lr=3e-4, lr_location=3e-5),
 }
 CPU_SIZES = dict(value_hidden=(256, 256), location_hidden=(256,), n_quantiles=16, batch_size=128)
@@ -105,6 +106,9 @@ CPU_NOTES = {
     "MuJoCo: 300k, a few hours here",
 }
 RATE_NOTES = {
+    "LunarLanderContinuous-v3": "lr 3e-4, lr_location 3e-5 (Hopper's measured rates): at 100k steps, seed 0, "
+    "vanilla 199.8 and rainbow 266.0 (100-episode finals), where the paper's lr 2.5e-5 / lr_location 1e-6 "
+    "leave vanilla hovering at -50.4 (data/lunarlander_cpu_rates/)",
     "Hopper-v5": "lr 3e-4 (SAC's rate), lr_location 3e-5: the leader of a successive-halving search over 15 "
     "candidates (data/hopper_cpu_search/); 200k steps, 100-episode finals: rainbow 2833, 2817, 1106 on "
     "seeds 0 to 2 (data/hopper_cpu_confirm_rainbow/), vanilla 2919, 1691, 975 "
