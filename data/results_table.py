@@ -30,7 +30,10 @@ OURS = {
         ("SB3 SAC", "sac_pendulum_cpu/runs/Pendulum-v1_sac_seed*"),
     ],
     "LunarLanderContinuous-v3": [
+        # seed 0 of today's preset is the rates probe's run at these rates; seeds 1 and 2 are the sweep's
+        ("RBF-DQN vanilla", "lunarlander_cpu_rates/runs/*_vanilla_cpu_lr=0.0003_lr_location=3e-05_seed0"),
         ("RBF-DQN vanilla", "lunarlander_cpu_sweep/runs/LunarLanderContinuous-v3_vanilla_cpu_seed*"),
+        ("Rainbow RBF-DQN", "lunarlander_cpu_rates/runs/*_rainbow_cpu_lr=0.0003_lr_location=3e-05_seed0"),
         ("Rainbow RBF-DQN", "lunarlander_cpu_sweep/runs/LunarLanderContinuous-v3_rainbow_cpu_seed*"),
         ("SB3 SAC", "sac_lunarlander_cpu/runs/LunarLanderContinuous-v3_sac_seed*"),
     ],
@@ -42,6 +45,11 @@ OURS = {
         ("Rainbow RBF-DQN", "hopper_cpu_confirm_rainbow/runs/*_seed*"),
         ("Rainbow RBF-DQN, float32 products", "hopper_cpu_confirm_rainbow_float32/runs/*_seed*"),
         ("Rainbow RBF-DQN, float32 products", "hopper_cpu_confirm_rainbow_float32_more/runs/*_seed*"),
+        ("Rainbow RBF-DQN, runs above resumed from 200k to 300k", "hopper_cpu_extend_rainbow/runs/*_seed*"),
+        (
+            "Rainbow RBF-DQN, float32 runs above resumed from 200k to 300k",
+            "hopper_cpu_extend_rainbow_float32/runs/*_seed*",
+        ),
         ("SB3 SAC", "sac_hopper_cpu/runs/Hopper-v5_sac_seed*"),
     ],
     "HalfCheetah-v5": [

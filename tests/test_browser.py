@@ -42,9 +42,9 @@ EXPECTED = {
     "07_dueling.ipynb": {"widgets": 0, "figures": 2, "videos": 0},
     "08_noisy_nets.ipynb": {"widgets": 0, "figures": 4, "videos": 0},
     "09_n_step.ipynb": {"widgets": 0, "figures": 6, "videos": 0},
-    "10_rainbow.ipynb": {"widgets": 0, "figures": 2, "videos": 0},
+    "10_rainbow.ipynb": {"widgets": 0, "figures": 3, "videos": 0},
     "11_mujoco.ipynb": {"widgets": 0, "figures": 11, "videos": 0},
-    "12_gallery.ipynb": {"widgets": 0, "figures": 5, "videos": 4},
+    "12_gallery.ipynb": {"widgets": 0, "figures": 6, "videos": 5},
 }
 
 # JupyterLab user settings: every cell attached to the page (no windowing, so all outputs are in the DOM
