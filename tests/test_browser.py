@@ -43,7 +43,7 @@ EXPECTED = {
     "08_noisy_nets.ipynb": {"widgets": 0, "figures": 4, "videos": 0},
     "09_n_step.ipynb": {"widgets": 0, "figures": 6, "videos": 0},
     "10_rainbow.ipynb": {"widgets": 0, "figures": 3, "videos": 0},
-    "11_mujoco.ipynb": {"widgets": 0, "figures": 11, "videos": 0},
+    "11_mujoco.ipynb": {"widgets": 0, "figures": 12, "videos": 0},
     "12_gallery.ipynb": {"widgets": 0, "figures": 6, "videos": 5},
 }
 
