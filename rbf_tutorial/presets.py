@@ -88,7 +88,7 @@ CPU_STEPS = {
     "Ant-v5": 300_000,
     "Humanoid-v5": 300_000,
 }
-# cpu scale's learning rates where a measured search replaced the paper's (DESIGN.md 8.32): the paper's
+# cpu scale's learning rates where measurements replaced the paper's (DESIGN.md 8.32, 8.33): the paper's
 # rates are tuned for its 1M to 2M steps and its larger networks; within a cpu budget of 200k steps they
 # leave Hopper standing still, and within 100k LunarLander hovering.
 CPU_RATES: dict[str, dict] = {
