@@ -29,6 +29,7 @@ BOOLEAN_FIELDS = (
     "per_weights",
     "distributional",
     "noisy",
+    "value_layer_norm",
     "fused_adam",
     "fast_dropout",
     "compile",
@@ -140,6 +141,9 @@ class Config:
     """Factorised Gaussian NoisyLinear layers with layer norm in the value module (epsilon stays)."""
     noisy_sigma0: float = 0.5
     """sigma_0 of factorised noisy layers."""
+    value_layer_norm: bool = False
+    """Layer normalisation before every hidden ReLU of the value module, without noisy layers (not in
+    the paper: a lever of the Hopper search, DESIGN.md 8.34). noisy=True has it already."""
     n_step: int = 1
     """Multi-step return length (eq. 8)."""
 

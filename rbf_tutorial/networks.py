@@ -137,13 +137,18 @@ def _linear(in_features: int, out_features: int, noisy: bool, sigma0: float) -> 
 
 
 def mlp_trunk(
-    in_dim: int, hidden: tuple[int, ...], noisy: bool = False, sigma0: float = 0.5
+    in_dim: int,
+    hidden: tuple[int, ...],
+    noisy: bool = False,
+    sigma0: float = 0.5,
+    layer_norm: bool = False,
 ) -> nn.Sequential:
-    """Hidden layers with ReLU; noisy layers get layer normalisation before the ReLU (appendix A.2)."""
+    """Hidden layers with ReLU; layer normalisation before each ReLU with noisy layers (appendix A.2)
+    or layer_norm=True."""
     layers: list[nn.Module] = []
     for width in hidden:
         layers.append(_linear(in_dim, width, noisy, sigma0))
-        if noisy:
+        if noisy or layer_norm:
             layers.append(nn.LayerNorm(width))
         layers.append(nn.ReLU())
         in_dim = width
@@ -219,16 +224,17 @@ class CentroidValues(nn.Module):
         noisy: bool = False,
         sigma0: float = 0.5,
         precision: str = "float32",
+        layer_norm: bool = False,
     ):
         super().__init__()
         self.precision = precision
         self.obs_dim, self.n_centroids, self.n_quantiles = obs_dim, n_centroids, n_quantiles
         self.dueling, self.dueling_operator = dueling, dueling_operator
         q = n_quantiles or 1
-        self.trunk = mlp_trunk(obs_dim, hidden, noisy, sigma0)
+        self.trunk = mlp_trunk(obs_dim, hidden, noisy, sigma0, layer_norm)
         self.head = _linear(hidden[-1], n_centroids * q, noisy, sigma0)
         if dueling:  # self.trunk/self.head are the advantage stream; the base stream is separate.
-            self.base_trunk = mlp_trunk(obs_dim, hidden, noisy, sigma0)
+            self.base_trunk = mlp_trunk(obs_dim, hidden, noisy, sigma0, layer_norm)
             self.base_head = _linear(hidden[-1], q, noisy, sigma0)
 
     def _shape(self, flat: Tensor) -> Tensor:
@@ -313,6 +319,7 @@ class RBFQNetwork(nn.Module):
             config.noisy,
             config.noisy_sigma0,
             self.precision,
+            config.value_layer_norm,
         )
 
     def q(self, obs: Tensor, actions: Tensor) -> Tensor:

@@ -113,6 +113,36 @@ def test_noisy_value_module_has_layer_norm_and_noisy_layers():
     assert isinstance(module.head, NoisyLinear)
 
 
+def test_value_layer_norm_matches_a_float64_loop_and_is_off_by_default():
+    plain = RBFQNetwork(3, -np.ones(2), np.ones(2), Config(value_hidden=(8, 6), n_centroids=5))
+    assert not any(isinstance(m, torch.nn.LayerNorm) for m in plain.modules())
+    torch.manual_seed(0)
+    module = CentroidValues(4, 5, hidden=(8, 6), layer_norm=True).double()
+    kinds = [type(m).__name__ for m in module.trunk]
+    assert kinds == ["Linear", "LayerNorm", "ReLU", "Linear", "LayerNorm", "ReLU"]
+    with torch.no_grad():  # non-trivial affine parameters, so they are checked too
+        for norm in (module.trunk[1], module.trunk[4]):
+            norm.weight.uniform_(0.5, 1.5)
+            norm.bias.uniform_(-0.5, 0.5)
+    obs = torch.randn(7, 4, dtype=torch.float64)
+    expected = np.zeros((7, 5))
+    for b in range(7):
+        h = obs[b].tolist()
+        for linear, norm in ((module.trunk[0], module.trunk[1]), (module.trunk[3], module.trunk[4])):
+            w, c = linear.weight.tolist(), linear.bias.tolist()
+            z = [sum(w[o][i] * h[i] for i in range(len(h))) + c[o] for o in range(len(c))]
+            mean = sum(z) / len(z)
+            var = sum((x - mean) ** 2 for x in z) / len(z)  # biased, as LayerNorm
+            g, d = norm.weight.tolist(), norm.bias.tolist()
+            h = [max(0.0, (x - mean) / np.sqrt(var + norm.eps) * g[o] + d[o]) for o, x in enumerate(z)]
+        w, c = module.head.weight.tolist(), module.head.bias.tolist()
+        expected[b] = [sum(w[o][i] * h[i] for i in range(len(h))) + c[o] for o in range(5)]
+    np.testing.assert_allclose(module(obs).detach().numpy(), expected, rtol=1e-12, atol=1e-12)
+    network = RBFQNetwork(3, -np.ones(2), np.ones(2), Config(value_hidden=(8,), value_layer_norm=True))
+    assert sum(isinstance(m, torch.nn.LayerNorm) for m in network.values.modules()) == 1
+    assert not any(isinstance(m, torch.nn.LayerNorm) for m in network.locations.modules())
+
+
 @pytest.mark.parametrize("n_quantiles", [None, 3])
 @pytest.mark.parametrize("operator", ["max", "mean"])
 def test_dueling_advantage_is_zero_by_construction(n_quantiles, operator):
