@@ -142,8 +142,8 @@ class Config:
     noisy_sigma0: float = 0.5
     """sigma_0 of factorised noisy layers."""
     value_layer_norm: bool = False
-    """Layer normalisation before every hidden ReLU of the value module, without noisy layers (not in
-    the paper: a lever of the Hopper search, DESIGN.md 8.34). noisy=True has it already."""
+    """Layer normalisation before every hidden ReLU of the value module, as noisy=True already has,
+    but with plain linear layers (not in the paper: a lever of the Hopper search, DESIGN.md 8.34)."""
     n_step: int = 1
     """Multi-step return length (eq. 8)."""
 

@@ -138,6 +138,10 @@ def test_value_layer_norm_matches_a_float64_loop_and_is_off_by_default():
         w, c = module.head.weight.tolist(), module.head.bias.tolist()
         expected[b] = [sum(w[o][i] * h[i] for i in range(len(h))) + c[o] for o in range(5)]
     np.testing.assert_allclose(module(obs).detach().numpy(), expected, rtol=1e-12, atol=1e-12)
+    dueling = CentroidValues(4, 5, hidden=(8, 6), dueling=True, layer_norm=True)
+    assert [type(m).__name__ for m in dueling.base_trunk] == kinds  # both streams
+    noisy = CentroidValues(4, 5, hidden=(8, 6), noisy=True, layer_norm=True)
+    assert [type(m).__name__ for m in noisy.trunk].count("LayerNorm") == 2  # one per layer, not two
     network = RBFQNetwork(3, -np.ones(2), np.ones(2), Config(value_hidden=(8,), value_layer_norm=True))
     assert sum(isinstance(m, torch.nn.LayerNorm) for m in network.values.modules()) == 1
     assert not any(isinstance(m, torch.nn.LayerNorm) for m in network.locations.modules())
