@@ -108,7 +108,8 @@ CPU_NOTES = {
 RATE_NOTES = {
     "LunarLanderContinuous-v3": "lr 3e-4, lr_location 3e-5 (Hopper's measured rates): at 100k steps, seed 0, "
     "vanilla 199.8 and rainbow 266.0 (100-episode finals), where the paper's lr 2.5e-5 / lr_location 1e-6 "
-    "leave vanilla hovering at -50.4 (data/lunarlander_cpu_rates/)",
+    "leave vanilla hovering at -50.4 (data/lunarlander_cpu_rates/); seeds 0 to 2: rainbow 242.0, every seed "
+    "above 200, vanilla 158.5 (data/lunarlander_cpu_sweep/)",
     "Hopper-v5": "lr 3e-4 (SAC's rate), lr_location 3e-5: the leader of a successive-halving search over 15 "
     "candidates (data/hopper_cpu_search/); 200k steps, 100-episode finals: rainbow 2833, 2817, 1106 on "
     "seeds 0 to 2 (data/hopper_cpu_confirm_rainbow/), vanilla 2919, 1691, 975 "
