@@ -67,6 +67,8 @@ BAD_VALUES = [
     ("scale", "huge", "one of ('paper', 'cpu', 'quick', 'custom')"),
     ("scale", "Paper", "one of ('paper', 'cpu', 'quick', 'custom')"),
     ("variant", 5, "a variant name, or '' to name the switches"),
+    ("value_layer_norm", "yes", "True or False"),
+    ("value_layer_norm", 1, "True or False"),
 ]
 
 
