@@ -25,7 +25,24 @@ import pytest
 REPO = Path(__file__).parent.parent
 NOTEBOOKS = sorted((REPO / "notebooks").glob("[0-9][0-9]_*.ipynb"))
 CHROMIUM = Path("/usr/bin/chromium")
-RUN_TIMEOUT_S = 6 * 60  # per notebook; quick mode takes under 3 minutes on 2 busy cores
+
+
+def run_timeout_s() -> float:
+    """Seconds each notebook may take to run all its cells: 6 minutes (quick mode takes under 3 on 2 busy
+    cores), or RBF_TUTORIAL_BROWSER_TIMEOUT_S for a machine busier than that (other runs beside the tests)."""
+    raw = os.environ.get("RBF_TUTORIAL_BROWSER_TIMEOUT_S", "")
+    if not raw:
+        return 6 * 60
+    try:
+        value = float(raw)
+    except ValueError:
+        value = float("nan")
+    if not value > 0:
+        raise ValueError(f"RBF_TUTORIAL_BROWSER_TIMEOUT_S must be a positive number of seconds, got {raw!r}")
+    return value
+
+
+RUN_TIMEOUT_S = run_timeout_s()
 VIEWPORT = {"width": 1280, "height": 1000}
 
 # What each notebook shows at least, measured in quick mode; notebooks not listed are only checked for errors.
