@@ -45,6 +45,10 @@ OURS = {
         ("Rainbow RBF-DQN", "hopper_cpu_confirm_rainbow/runs/*_seed*"),
         ("Rainbow RBF-DQN, float32 products", "hopper_cpu_confirm_rainbow_float32/runs/*_seed*"),
         ("Rainbow RBF-DQN, float32 products", "hopper_cpu_confirm_rainbow_float32_more/runs/*_seed*"),
+        (
+            "Rainbow RBF-DQN, float32 products, layer norm in the value module",
+            "hopper_cpu_layernorm/runs/*_seed*",
+        ),
         ("Rainbow RBF-DQN, runs above resumed from 200k to 300k", "hopper_cpu_extend_rainbow/runs/*_seed*"),
         (
             "Rainbow RBF-DQN, float32 runs above resumed from 200k to 300k",
