@@ -9,6 +9,7 @@ is known to show (EXPECTED). It skips where /usr/bin/chromium or the playwright 
 """
 
 import json
+import math
 import os
 import secrets
 import shutil
@@ -36,13 +37,15 @@ def run_timeout_s() -> float:
     try:
         value = float(raw)
     except ValueError:
-        value = float("nan")
-    if not value > 0:
-        raise ValueError(f"RBF_TUTORIAL_BROWSER_TIMEOUT_S must be a positive number of seconds, got {raw!r}")
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        pytest.fail(
+            f"RBF_TUTORIAL_BROWSER_TIMEOUT_S must be a positive, finite number of seconds, got {raw!r}",
+            pytrace=False,
+        )
     return value
 
 
-RUN_TIMEOUT_S = run_timeout_s()
 VIEWPORT = {"width": 1280, "height": 1000}
 
 # What each notebook shows at least, measured in quick mode; notebooks not listed are only checked for errors.
@@ -249,13 +252,13 @@ def screenshot_whole_notebook(page, path: Path) -> None:
     page.screenshot(path=path, full_page=True)
 
 
-def problems(state: dict, shown: dict, minimum: dict) -> list[str]:
+def problems(state: dict, shown: dict, minimum: dict, limit_s: float) -> list[str]:
     """What a student would trip over, one line each; empty when the notebook ran clean."""
     found = [f"error output: {error}" for error in state["errors"]]
     found += [f"traceback on stderr: ...{text}" for text in shown["tracebacks"]]
     if state["kernel"] != "idle" or state["not_run"]:
         found.append(
-            f"kernel {state['kernel']} at the end (limit {RUN_TIMEOUT_S} s); not run: {state['not_run']}"
+            f"kernel {state['kernel']} at the end (limit {limit_s:.0f} s); not run: {state['not_run']}"
         )
     if shown["widget_errors"]:
         found.append(f"{shown['widget_errors']} 'Error displaying widget'")
@@ -274,6 +277,7 @@ def problems(state: dict, shown: dict, minimum: dict) -> list[str]:
 def test_notebook_runs_clean_in_the_browser(browser, lab, path, tmp_path):
     url, token = lab
     minimum = EXPECTED.get(path.name, {})
+    limit_s = run_timeout_s()  # checked here, so a bad value fails only the browser tests
     screenshot = tmp_path / f"{path.stem}.png"
     page = browser.new_page(viewport=VIEWPORT)
     page.set_default_timeout(120_000)  # JupyterLab loads slowly on busy cores
@@ -281,7 +285,7 @@ def test_notebook_runs_clean_in_the_browser(browser, lab, path, tmp_path):
         page.goto(f"{url}/doc/tree/{path.name}?token={token}")
         page.wait_for_function("() => window.jupyterapp?.shell.currentWidget?.sessionContext !== undefined")
         start = time.monotonic()
-        state = run_all_cells(page, RUN_TIMEOUT_S)
+        state = run_all_cells(page, limit_s)
         seconds = time.monotonic() - start
         shown = settled(page, minimum)
         screenshot_whole_notebook(page, screenshot)
@@ -290,6 +294,6 @@ def test_notebook_runs_clean_in_the_browser(browser, lab, path, tmp_path):
         page.close()
     counts = {key: shown[key] for key in ("widgets", "figures", "videos")}
     print(f"{path.name}: ran in {seconds:.0f} s; {counts}")
-    found = problems(state, shown, minimum)
+    found = problems(state, shown, minimum, limit_s)
     report = "\n".join(found)
     assert not found, f"{path.name} in the browser ({seconds:.0f} s; screenshot {screenshot}):\n{report}"
