@@ -53,7 +53,7 @@ OURS = {
         # the failing float32 seeds (3 and 1) run first, so until all five finish this row is not a sample
         (
             "Rainbow RBF-DQN, float32 products, layer norm in the value module "
-            "(sweep unfinished: seeds 0 to 3)",
+            "(sweep unfinished: seeds 0 to 3 of 0 to 4)",
             "hopper_cpu_layernorm/runs/*_seed*",
         ),
         ("SB3 SAC", "sac_hopper_cpu/runs/Hopper-v5_sac_seed*"),
