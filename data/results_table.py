@@ -50,10 +50,8 @@ OURS = {
             "Rainbow RBF-DQN, float32 runs above resumed from 200k to 300k",
             "hopper_cpu_extend_rainbow_float32/runs/*_seed*",
         ),
-        # the failing float32 seeds (3 and 1) run first, so until all five finish this row is not a sample
         (
-            "Rainbow RBF-DQN, float32 products, layer norm in the value module "
-            "(sweep unfinished: seeds 0 to 3 of 0 to 4)",
+            "Rainbow RBF-DQN, float32 products, layer norm in the value module",
             "hopper_cpu_layernorm/runs/*_seed*",
         ),
         ("SB3 SAC", "sac_hopper_cpu/runs/Hopper-v5_sac_seed*"),
