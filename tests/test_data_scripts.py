@@ -1,0 +1,45 @@
+"""The scripts that data/ READMEs cite for their tables print the numbers those tables show."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+DATA = Path(__file__).parent.parent / "data"
+
+
+def run(script: str, *args: str) -> str:
+    done = subprocess.run(
+        [sys.executable, str(DATA / script), *args], capture_output=True, text=True, timeout=120, check=True
+    )
+    return done.stdout
+
+
+@pytest.mark.parametrize(
+    "folder, expected",
+    [
+        # (folder of runs, numbers its README's table prints for them)
+        ("lunarlander_cpu_rates", ["final 266.0 +- 38.2", "final -50.4 +- 85.7", "31/50 evaluations >= 200"]),
+        ("lunarlander_cpu_sweep", ["final 80.6 +- 107.8", "best 250 at 66000", "at 50k 63"]),
+    ],
+)
+def test_lunarlander_table(folder, expected):
+    out = run("lunarlander_cpu_rates/table.py", *map(str, sorted((DATA / folder / "runs").iterdir())))
+    for text in expected:
+        assert text in out, f"{text!r} not in the table script's output for {folder}:\n{out}"
+
+
+def test_extend_table():
+    out = run("hopper_cpu_extend_rainbow_float32/table.py")
+    expected = ["seed 1: 200k 2149.8 +- 578.5; 300k 2927.6 +- 448.8", "best 1670 at 260000; last / best 0.86"]
+    for text in expected:
+        assert text in out, f"{text!r} not in:\n{out}"
+
+
+def test_episode_lengths():
+    runs = DATA / "hopper_cpu_confirm_rainbow_alpha06" / "runs"
+    out = run("hopper_cpu_confirm_rainbow_alpha06/episode_lengths.py", *map(str, sorted(runs.iterdir())))
+    assert out.count("Hopper-v5_") == len(list(runs.iterdir()))
+    # seed 0 from 100k to 150k, counted from its episodes.csv and diagnostics.csv
+    assert "100k-150k: epsilon 0.16, training episodes 315 steps (0 of 157 full), greedy 646" in out
