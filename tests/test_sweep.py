@@ -314,6 +314,20 @@ def test_overrides_and_sweep_files(tmp_path):
     assert len(shipped.trials()) == 10
 
 
+SHIPPED_GRIDS = sorted((Path(__file__).parents[1] / "data" / "sweeps").glob("*.toml"))
+
+
+@pytest.mark.parametrize("path", SHIPPED_GRIDS, ids=[p.stem for p in SHIPPED_GRIDS])
+def test_every_shipped_grid_loads(path):
+    """A grid in data/sweeps/ that no longer parses or validates (a renamed Config field, a rung off the
+    evaluation period) fails here, not hours into a sweep."""
+    sweep = Sweep.from_file(path)
+    trials = sweep.trials()
+    assert trials and len({t.name for t in trials}) == len(trials)
+    for trial in trials:
+        trial.config()  # every override is a Config field of the right type
+
+
 # ---------------------------------------------------------------------- points and successive halving
 def test_points_are_candidates_crossed_with_the_overrides():
     sweep = Sweep(
