@@ -42,6 +42,14 @@ OURS = {
         ("RBF-DQN vanilla", "hopper_cpu_search/runs/Hopper-v5_vanilla_cpu_lr=0.0003_lr_location=3e-05_seed0"),
         ("RBF-DQN vanilla", "hopper_cpu_confirm_vanilla/runs/*_seed*"),
         ("RBF-DQN vanilla, float32 products", "hopper_cpu_confirm_vanilla_float32/runs/*_seed*"),
+        (
+            "RBF-DQN vanilla, float32 products, seeds 0 to 2 again on an AVX2 host",
+            "hopper_cpu_vanilla_layernorm/runs/*_value_layer_norm=false_seed*",
+        ),
+        (
+            "RBF-DQN vanilla, float32 products, layer norm in the value module (AVX2 host)",
+            "hopper_cpu_vanilla_layernorm/runs/*_value_layer_norm=true_seed*",
+        ),
         ("Rainbow RBF-DQN", "hopper_cpu_confirm_rainbow/runs/*_seed*"),
         ("Rainbow RBF-DQN, float32 products", "hopper_cpu_confirm_rainbow_float32/runs/*_seed*"),
         ("Rainbow RBF-DQN, float32 products", "hopper_cpu_confirm_rainbow_float32_more/runs/*_seed*"),

@@ -43,3 +43,14 @@ def test_episode_lengths():
     assert out.count("Hopper-v5_") == len(list(runs.iterdir()))
     # seed 0 from 100k to 150k, counted from its episodes.csv and diagnostics.csv
     assert "100k-150k: epsilon 0.16, training episodes 315 steps (0 of 157 full), greedy 646" in out
+
+
+def test_lunge_table_is_made_from_data():
+    """data/hopper_cpu_lunge/README.md shows the script's output over today's Hopper runs; new runs in
+    data/ change it, and then the README's table and numbers are to be made again."""
+    out = run("hopper_cpu_lunge/lunge_exit.py")
+    readme = (DATA / "hopper_cpu_lunge" / "README.md").read_text()
+    block = readme.split("```\n", 1)[1].rsplit("```", 1)[0]
+    assert block == out, (
+        "data/hopper_cpu_lunge/README.md is out of date: paste `python data/hopper_cpu_lunge/lunge_exit.py`"
+    )
