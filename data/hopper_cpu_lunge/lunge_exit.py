@@ -5,7 +5,7 @@
 Before it hops, every Hopper run here lunges: a dive forward that falls after one to three hundred steps.
 When a run leaves the lunge is taken as its first 10-episode evaluation at or above 2000 ("never" ranks
 last). For each run of 200k steps or more with diagnostics, the median over the diagnostics inside a fixed
-window of steps (default 40k to 80k, before all but one run leaves) of Q over the discounted Monte-Carlo
+window of steps (default 40k to 80k, before all but two runs leave) of Q over the discounted Monte-Carlo
 return of its greedy episodes, and of their length. Then Spearman's rank correlation between each median
 and the exit step, for the quantile agents (rainbow and its variants) and the scalar ones (vanilla and
 double) apart. A fixed window matters: over a window that ends at each run's own exit (`--to-exit`: from
