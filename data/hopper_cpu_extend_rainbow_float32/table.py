@@ -9,29 +9,25 @@ whole run, and, from the diagnostics after 200k, the mean greedy episode length,
 Monte-Carlo return and the share of centroid coordinates on an action bound.
 """
 
-import csv
 import json
 import sys
 from pathlib import Path
 
+from rbf_tutorial.run_dir import read_csv
+
 HERE = Path(__file__).resolve().parent
-
-
-def rows(path: Path) -> list[dict]:
-    with open(path) as f:
-        return list(csv.DictReader(f))
 
 
 def main(root: Path, before_root: Path) -> None:
     for run in sorted(root.glob("Hopper-v5_*")):
         seed = run.name.rsplit("_seed", 1)[1]
         before = json.loads((before_root / run.name / "final_evaluation.json").read_text())
-        evals = rows(run / "evaluations.csv")
+        evals = read_csv(run / "evaluations.csv")
         fin = run / "final_evaluation.json"
         after = json.loads(fin.read_text()) if fin.is_file() else None
-        late = [e for e in evals if int(e["step"]) > 200_000]
-        best = max(evals, key=lambda e: float(e["mean_return"]))
-        diag = [d for d in rows(run / "diagnostics.csv") if int(d["step"]) > 200_000]
+        late = [e for e in evals if e["step"] > 200_000]
+        best = max(evals, key=lambda e: e["mean_return"])
+        diag = [d for d in read_csv(run / "diagnostics.csv") if d["step"] > 200_000]
         line = f"seed {seed}: 200k {before['final_mean_return']:.1f} +- {before['final_std_return']:.1f}"
         if after and after["steps"] == 300_000:
             line += (
@@ -39,12 +35,12 @@ def main(root: Path, before_root: Path) -> None:
                 f"(train {after['train_seconds']:.0f} s, wall {after['wall_seconds']:.0f} s)"
             )
         print(line)
-        print("  evaluations after 200k:", ", ".join(f"{float(e['mean_return']):.0f}" for e in late))
-        last_over_best = float(evals[-1]["mean_return"]) / float(best["mean_return"])
-        print(f"  best {float(best['mean_return']):.0f} at {best['step']}; last / best {last_over_best:.2f}")
-        print("  greedy length:", ", ".join(f"{float(d['mean_length']):.0f}" for d in diag))
-        print("  Q / MC:", ", ".join(f"{float(d['q_mean']) / float(d['mc_return_mean']):.2f}" for d in diag))
-        print("  on bounds:", ", ".join(f"{float(d['centroids_on_bounds']):.2f}" for d in diag))
+        print("  evaluations after 200k:", ", ".join(f"{e['mean_return']:.0f}" for e in late))
+        last_over_best = evals[-1]["mean_return"] / best["mean_return"]
+        print(f"  best {best['mean_return']:.0f} at {best['step']:.0f}; last / best {last_over_best:.2f}")
+        print("  greedy length:", ", ".join(f"{d['mean_length']:.0f}" for d in diag))
+        print("  Q / MC:", ", ".join(f"{d['q_mean'] / d['mc_return_mean']:.2f}" for d in diag))
+        print("  on bounds:", ", ".join(f"{d['centroids_on_bounds']:.2f}" for d in diag))
 
 
 if __name__ == "__main__":

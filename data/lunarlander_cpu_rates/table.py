@@ -8,16 +8,12 @@ the diagnostics from 50k steps on, the median of Q minus the discounted Monte-Ca
 median greedy episode length. Used by this folder's README and by ../lunarlander_cpu_sweep/README.md.
 """
 
-import csv
 import json
 import statistics
 import sys
 from pathlib import Path
 
-
-def rows(path: Path) -> list[dict]:
-    with open(path) as f:
-        return list(csv.DictReader(f))
+from rbf_tutorial.run_dir import read_csv
 
 
 def median(values: list[float]) -> float:
@@ -31,14 +27,14 @@ def main(run_dirs: list[str]) -> None:
         cfg = json.loads((d / "config.json").read_text())
         fin = d / "final_evaluation.json"
         f = json.loads(fin.read_text()) if fin.is_file() else None
-        evals = rows(d / "evaluations.csv")
-        diag = rows(d / "diagnostics.csv")
-        at_50k = next((float(r["mean_return"]) for r in evals if int(r["step"]) == 50_000), float("nan"))
-        best = max(evals, key=lambda r: float(r["mean_return"]))
-        above = [int(r["step"]) for r in evals if float(r["mean_return"]) >= 200]
-        late = [r for r in diag if int(r["step"]) >= 50_000]
-        gap = median([float(r["q_mean"]) - float(r["mc_return_mean"]) for r in late])
-        length = median([float(r["mean_length"]) for r in late])
+        evals = read_csv(d / "evaluations.csv")
+        diag = read_csv(d / "diagnostics.csv")
+        at_50k = next((r["mean_return"] for r in evals if r["step"] == 50_000), float("nan"))
+        best = max(evals, key=lambda r: r["mean_return"])
+        above = [int(r["step"]) for r in evals if r["mean_return"] >= 200]
+        late = [r for r in diag if r["step"] >= 50_000]
+        gap = median([r["q_mean"] - r["mc_return_mean"] for r in late])
+        length = median([r["mean_length"] for r in late])
         final = (
             f"{f['final_mean_return']:.1f} +- {f['final_std_return']:.1f} "
             f"(train {f['train_seconds']:.0f} s, wall {f['wall_seconds']:.0f} s)"
@@ -48,8 +44,8 @@ def main(run_dirs: list[str]) -> None:
         seed = d.name.rsplit("_seed", 1)[-1]
         print(
             f"{cfg['variant']} seed {seed} lr {cfg['lr']} lr_location {cfg['lr_location']}: "
-            f"final {final}; at 50k {at_50k:.0f}; best {float(best['mean_return']):.0f} at {best['step']}, "
-            f"last {float(evals[-1]['mean_return']):.0f}; first >= 200 at {above[0] if above else 'never'}, "
+            f"final {final}; at 50k {at_50k:.0f}; best {best['mean_return']:.0f} at {best['step']:.0f}, "
+            f"last {evals[-1]['mean_return']:.0f}; first >= 200 at {above[0] if above else 'never'}, "
             f"{len(above)}/{len(evals)} evaluations >= 200; Q - MC median from 50k {gap:.1f}; "
             f"greedy length median from 50k {length:.0f}"
         )
