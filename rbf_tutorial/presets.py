@@ -114,7 +114,10 @@ RATE_NOTES = {
     "candidates (data/hopper_cpu_search/); 200k steps, 100-episode finals: rainbow 2833, 2817, 1106 on "
     "seeds 0 to 2 (data/hopper_cpu_confirm_rainbow/), vanilla 2919, 1691, 975 "
     "(data/hopper_cpu_confirm_vanilla/), where the paper's lr 5e-5 / lr_location 1e-5 stand still "
-    "(vanilla 1034, rainbow 471 after 150k: data/hopper_cpu_baseline/)",
+    "(vanilla 1034, rainbow 471 after 150k: data/hopper_cpu_baseline/); in float32 products rainbow "
+    "2764, 2150, 2935, 1211, 2882 on seeds 0 to 4, three of five above 2500 "
+    "(data/hopper_cpu_confirm_rainbow_float32*/), vanilla none of five "
+    "(data/hopper_cpu_confirm_vanilla_float32/)",
 }
 
 # quick scale: seconds per run, for CI and for running every notebook cell top to bottom.
