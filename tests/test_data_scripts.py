@@ -54,3 +54,18 @@ def test_lunge_table_is_made_from_data():
     assert block == out, (
         "data/hopper_cpu_lunge/README.md is out of date: paste `python data/hopper_cpu_lunge/lunge_exit.py`"
     )
+
+
+def test_halfcheetah_rates_table_and_verdict():
+    """The rung scores of data/halfcheetah_cpu_rates/README.md and the verdict of the grid's rule."""
+    out = run("halfcheetah_cpu_rates/table.py")
+    expected = [
+        "rainbow paper's rates (lr 0.0001, lr_location 7.5e-05): rung score 1743.4",
+        "rainbow Hopper's rates (lr 0.0003, lr_location 3e-05): rung score 1408.9",
+        "vanilla paper's rates (lr 0.0001, lr_location 7.5e-05): rung score 669.7",
+        "vanilla Hopper's rates (lr 0.0003, lr_location 3e-05): rung score 1476.1",
+        "rainbow -334.5 (yardstick 282.2), vanilla 806.5 (yardstick 1428.0)",
+        "the rule's verdict: the paper's rates (no change)",
+    ]
+    for text in expected:
+        assert text in out, f"{text!r} not in:\n{out}"

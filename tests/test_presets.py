@@ -9,7 +9,7 @@ import pytest
 from rbf_tutorial import Config, ConfigError, preset
 from rbf_tutorial.config import SCALES
 from rbf_tutorial.envs import TASKS
-from rbf_tutorial.presets import CPU_RATES, CPU_STEPS, PAPER_TASKS
+from rbf_tutorial.presets import CPU_RATES, CPU_STEPS, PAPER_TASKS, RATE_NOTES
 from rbf_tutorial.variants import SWITCHES, VARIANTS, variant_switches
 
 DEFAULTS = Config()
@@ -59,6 +59,8 @@ def test_cpu_scale_cuts_sizes_and_steps_and_keeps_the_paper_rates_but_measured_o
         assert getattr(cpu, name) == rates.get(name, getattr(paper, name)), name
     if rates:  # a measured replacement says where it was measured
         assert "data/" in cpu.extra["rates"] and cpu.lr != paper.lr
+    elif task in RATE_NOTES:  # the paper's rates, kept by a measurement that says where it was made
+        assert "data/" in cpu.extra["rates"] and "paper's" in cpu.extra["rates"]
     else:
         assert "rates" not in cpu.extra
     for name in (
