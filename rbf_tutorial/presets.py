@@ -120,9 +120,10 @@ RATE_NOTES = {
     "(data/hopper_cpu_confirm_vanilla_float32/)",
     # measured and kept: the paper's rates
     "HalfCheetah-v5": "the paper's lr 1e-4, lr_location 7.5e-5, kept after a measurement against Hopper's "
-    "lr 3e-4 / lr_location 3e-5: seed 0, mean evaluation over 60k to 100k steps, rainbow 1743.4 against "
-    "1408.9 (a gap beyond the 282.2 between two seeds of one config), vanilla 669.7 against 1476.1 "
-    "(within its 1428.0) (data/halfcheetah_cpu_rates/)",
+    "lr 3e-4 / lr_location 3e-5: seed 0, float32, mean evaluation over 60k to 100k steps, rainbow 1743.4 "
+    "against 1408.9 (a gap beyond the rule's 282.2, the spread of two seeds of one config; the same run in "
+    "bf16 scored 713.2, so not beyond noise), vanilla 669.7 against 1476.1 (a gap of 806.5, within its "
+    "1428.0) (data/halfcheetah_cpu_rates/)",
 }
 
 # quick scale: seconds per run, for CI and for running every notebook cell top to bottom.
