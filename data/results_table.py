@@ -65,8 +65,15 @@ OURS = {
         ("SB3 SAC", "sac_hopper_cpu/runs/Hopper-v5_sac_seed*"),
     ],
     "HalfCheetah-v5": [
-        ("RBF-DQN vanilla", "halfcheetah_cpu_confirm_vanilla/runs/*_seed*"),
-        ("Rainbow RBF-DQN", "halfcheetah_cpu_confirm_rainbow/runs/*_seed*"),
+        # Hopper's rates, not HalfCheetah's preset (which keeps the paper's: halfcheetah_cpu_rates/)
+        (
+            "RBF-DQN vanilla, Hopper's rates (lr 3e-4, lr_location 3e-5)",
+            "halfcheetah_cpu_confirm_vanilla/runs/*_seed*",
+        ),
+        (
+            "Rainbow RBF-DQN, Hopper's rates (lr 3e-4, lr_location 3e-5)",
+            "halfcheetah_cpu_confirm_rainbow/runs/*_seed*",
+        ),
         ("SB3 SAC", "sac_halfcheetah_cpu/runs/HalfCheetah-v5_sac_seed*"),
     ],
     "Ant-v5": [("Rainbow RBF-DQN", "ant_cpu_rainbow/runs/*_seed*")],
