@@ -24,18 +24,15 @@ DATA = Path(__file__).resolve().parent.parent
 HOPPER_RATES = "lr=0.0003_lr_location=3e-05"
 
 
-def median_ratio(diag: list[dict], low: int, high: int) -> float:
-    ratios = [
-        r["q_mean"] / r["mc_return_mean"]
-        for r in diag
-        if low <= r["step"] <= high and r["mc_return_mean"] > 0
-    ]
-    return statistics.median(ratios) if ratios else float("nan")
-
-
-def median_of(diag: list[dict], key: str, low: int, high: int) -> float:
-    values = [r[key] for r in diag if low <= r["step"] <= high]
+def median_over(diag: list[dict], value, low: int, high: int) -> float:
+    """The median of value(row) over the diagnostics rows with low <= step <= high where it is defined."""
+    values = [v for r in diag if low <= r["step"] <= high and (v := value(r)) is not None]
     return statistics.median(values) if values else float("nan")
+
+
+def q_over_mc(row: dict) -> float | None:
+    """Q over the discounted Monte-Carlo return; undefined while the returns are not positive."""
+    return row["q_mean"] / row["mc_return_mean"] if row["mc_return_mean"] > 0 else None
 
 
 def yardstick(variant: str) -> float:
@@ -73,9 +70,10 @@ def main(folder: Path) -> None:
             f"rung score {score:.1f}; at 100k {at_rung:.0f}; "
             f"best {best['mean_return']:.0f} at {best['step']:.0f}, "
             f"last {evals[-1]['mean_return']:.0f} at {evals[-1]['step']:.0f}; final {final}; "
-            f"Q/MC median 40k-100k {median_ratio(diag, 40_000, RUNG):.2f}, "
-            f"whole run {median_ratio(diag, 0, 10**9):.2f}; centroid coordinates on a bound, median 40k-100k "
-            f"{median_of(diag, 'centroids_on_bounds', 40_000, RUNG):.2f}"
+            f"Q/MC median 40k-100k {median_over(diag, q_over_mc, 40_000, RUNG):.2f}, "
+            f"whole run {median_over(diag, q_over_mc, 0, 10**9):.2f}; "
+            "centroid coordinates on a bound, median 40k-100k "
+            f"{median_over(diag, lambda r: r['centroids_on_bounds'], 40_000, RUNG):.2f}"
         )
     gaps = {
         v: scores.get((v, "Hopper's"), float("nan")) - scores.get((v, "paper's"), float("nan"))
