@@ -65,7 +65,16 @@ OURS = {
         ("SB3 SAC", "sac_hopper_cpu/runs/Hopper-v5_sac_seed*"),
     ],
     "HalfCheetah-v5": [
-        # Hopper's rates, not HalfCheetah's preset (which keeps the paper's: halfcheetah_cpu_rates/)
+        # the preset keeps the paper's rates; its seed 0 is the rates grid's promoted rainbow trial
+        (
+            "Rainbow RBF-DQN, the preset (the paper's rates, lr 1e-4, lr_location 7.5e-5)",
+            "halfcheetah_cpu_rates/runs/HalfCheetah-v5_rainbow_cpu_seed0",
+        ),
+        (
+            "Rainbow RBF-DQN, the preset (the paper's rates, lr 1e-4, lr_location 7.5e-5)",
+            "halfcheetah_cpu_preset/runs/*_seed*",
+        ),
+        # the transfer check: Hopper's rates, not HalfCheetah's preset
         (
             "RBF-DQN vanilla, Hopper's rates (lr 3e-4, lr_location 3e-5)",
             "halfcheetah_cpu_confirm_vanilla/runs/*_seed*",
