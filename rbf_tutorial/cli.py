@@ -34,6 +34,25 @@ def _positive_int(text: str) -> int:
     return value
 
 
+THREADS_HELP = (
+    "torch CPU threads (default: 1 at quick and cpu scale, measured faster there than 2; torch's default "
+    "at paper scale)"
+)
+
+
+def _set_threads(threads: int | None, scale: str) -> int | None:
+    """Set torch's CPU threads for a command: `threads` if given, else 1 at quick and cpu scale, where
+    one thread trains faster than two (data/benchmarks/throughput*.csv) and a greedy step, one
+    observation through small networks, has nothing to split; a second thread only competes with
+    whatever else runs (DESIGN.md 8.36). Paper scale keeps torch's default. Returns the number set."""
+    threads = threads or (1 if scale in ("quick", "cpu") else None)
+    if threads:
+        import torch
+
+        torch.set_num_threads(threads)
+    return threads
+
+
 def _parser() -> argparse.ArgumentParser:
     # --debug before or after the command: the subcommands' copy only sets it when given
     common = argparse.ArgumentParser(add_help=False)
@@ -82,13 +101,7 @@ def _parser() -> argparse.ArgumentParser:
         help="with --resume: continue with an empty replay buffer (when the buffer file is lost)",
     )
     train.add_argument("--device", default="auto", help="auto (CUDA when present), cpu or cuda")
-    train.add_argument(
-        "--threads",
-        type=_positive_int,
-        default=None,
-        help="torch CPU threads (default: 1 at quick and cpu scale, measured faster there than 2; "
-        "torch's default at paper scale)",
-    )
+    train.add_argument("--threads", type=_positive_int, default=None, help=THREADS_HELP)
     train.add_argument(
         "--final-episodes",
         type=_positive_int,
@@ -117,6 +130,7 @@ def _parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--episodes", type=_positive_int, default=100, help="greedy episodes (default 100)")
     evaluate.add_argument("--seed", type=int, default=None, help="first evaluation seed")
     evaluate.add_argument("--device", default="auto")
+    evaluate.add_argument("--threads", type=_positive_int, default=None, help=THREADS_HELP)
 
     render = sub.add_parser(
         "render", parents=[common], help="render a greedy rollout of a checkpoint to a video"
@@ -126,6 +140,7 @@ def _parser() -> argparse.ArgumentParser:
     render.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
     render.add_argument("--max-steps", type=_positive_int, default=1000, help="at most this many steps")
     render.add_argument("--device", default="auto")
+    render.add_argument("--threads", type=_positive_int, default=None, help=THREADS_HELP)
 
     sweep = sub.add_parser(
         "sweep",
@@ -223,6 +238,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     diagnose.add_argument("--out", default=None, help="a CSV file for the rows")
     diagnose.add_argument("--device", default="auto")
+    diagnose.add_argument("--threads", type=_positive_int, default=None, help=THREADS_HELP)
 
     summary = sub.add_parser(
         "summarize",
@@ -248,11 +264,7 @@ def cmd_train(args) -> int:
     trial = grid.trials()[0]
     config = trial.config()
     steps = config.total_steps
-    threads = args.threads or (1 if args.scale in ("quick", "cpu") else None)
-    if threads:  # data/benchmarks/throughput*.csv: at cpu scale one thread beats two
-        import torch
-
-        torch.set_num_threads(threads)
+    threads = _set_threads(args.threads, args.scale)
     run = RunDirectory(Path(args.out) / trial.name)
     print(
         f"training {args.variant} on {args.task} at {args.scale} scale, seed {args.seed}, "
@@ -292,6 +304,7 @@ def cmd_diagnose(args) -> int:
         if path.is_dir():  # a run directory: its latest checkpoint
             path = RunDirectory(path).last
         agent = RBFDQN.load(path, device=args.device)
+        _set_threads(args.threads, agent.config.scale)
         if buffer_path(path).is_file():
             agent.load_buffer(buffer_path(path))
         played = greedy_episodes(
@@ -314,6 +327,7 @@ def cmd_diagnose(args) -> int:
 
 def cmd_evaluate(args) -> int:
     agent = RBFDQN.load(args.checkpoint, device=args.device)
+    _set_threads(args.threads, agent.config.scale)
     returns = agent.evaluate(args.episodes, seed=args.seed)
     result = {
         "checkpoint": str(args.checkpoint),
@@ -331,6 +345,7 @@ def cmd_evaluate(args) -> int:
 
 def cmd_render(args) -> int:
     agent = RBFDQN.load(args.checkpoint, device=args.device)
+    _set_threads(args.threads, agent.config.scale)
     video, total, n = render_rollout(agent, Path(args.out), args.seed, args.max_steps)
     print(f"wrote {video}: {n} frames, return {total:.1f}")
     return 0

@@ -246,3 +246,16 @@ def test_train_diagnostics_and_diagnose_measure_the_same_agent(tmp_path, capsys)
     first, second = (json.loads(line) for line in capsys.readouterr().out.splitlines())
     assert first["step"] == 400 and second["terminations"] == 0
     assert second["steps_before"] == [100, 50, 20, 10, 1]
+
+
+def test_evaluate_uses_one_torch_thread_at_quick_scale_unless_told(tmp_path, capsys, monkeypatch):
+    import torch
+    from toy_envs import TargetReach, toy_config
+
+    path = RBFDQN(toy_config("vanilla"), TargetReach(), seed=0).save(tmp_path / "agent.pt")
+    before = torch.get_num_threads()
+    calls = []
+    monkeypatch.setattr(torch, "set_num_threads", calls.append)  # the process keeps its threads
+    assert main(["evaluate", str(path), "--episodes", "1"]) == 0
+    assert main(["evaluate", str(path), "--episodes", "1", "--threads", "3"]) == 0
+    assert calls == [1, 3] and torch.get_num_threads() == before
