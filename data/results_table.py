@@ -83,6 +83,10 @@ OURS = {
             "Rainbow RBF-DQN, Hopper's rates (lr 3e-4, lr_location 3e-5)",
             "halfcheetah_cpu_confirm_rainbow/runs/*_seed*",
         ),
+        (
+            "RBF-DQN vanilla, Hopper's rates, seed 0 again in float32 (the rates grid's promoted trial)",
+            "halfcheetah_cpu_rates/runs/HalfCheetah-v5_vanilla_cpu_lr=0.0003_lr_location=3e-05_seed0",
+        ),
         ("SB3 SAC", "sac_halfcheetah_cpu/runs/HalfCheetah-v5_sac_seed*"),
     ],
     "Ant-v5": [("Rainbow RBF-DQN", "ant_cpu_rainbow/runs/*_seed*")],
