@@ -63,6 +63,7 @@ OURS = {
             "hopper_cpu_layernorm/runs/*_seed*",
         ),
         ("SB3 SAC", "sac_hopper_cpu/runs/Hopper-v5_sac_seed*"),
+        ("SB3 SAC, seeds 3 and 4 on the AVX2 host", "sac_hopper_cpu_more/runs/Hopper-v5_sac_seed*"),
     ],
     "HalfCheetah-v5": [
         # the preset keeps the paper's rates; its seed 0 is the rates grid's promoted rainbow trial
