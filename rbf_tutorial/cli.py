@@ -35,8 +35,8 @@ def _positive_int(text: str) -> int:
 
 
 THREADS_HELP = (
-    "torch CPU threads (default: 1 at quick and cpu scale, measured faster there than 2; torch's default "
-    "at paper scale)"
+    "torch CPU threads (default: 1 at quick and cpu scale, where training measured faster than with 2 and "
+    "evaluation, measured beside training, far faster; torch's default otherwise)"
 )
 
 
@@ -44,7 +44,8 @@ def _set_threads(threads: int | None, scale: str) -> int | None:
     """Set torch's CPU threads for a command: `threads` if given, else 1 at quick and cpu scale, where
     one thread trains faster than two (data/benchmarks/throughput*.csv) and a greedy step, one
     observation through small networks, has nothing to split; a second thread only competes with
-    whatever else runs (DESIGN.md 8.36). Paper scale keeps torch's default. Returns the number set."""
+    whatever else runs (DESIGN.md 8.36). Other scales keep the process's setting (so a paper-scale checkpoint
+    after a cpu-scale one in `diagnose` keeps one thread). Returns the number set."""
     threads = threads or (1 if scale in ("quick", "cpu") else None)
     if threads:
         import torch

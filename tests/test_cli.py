@@ -248,7 +248,8 @@ def test_train_diagnostics_and_diagnose_measure_the_same_agent(tmp_path, capsys)
     assert second["steps_before"] == [100, 50, 20, 10, 1]
 
 
-def test_evaluate_uses_one_torch_thread_at_quick_scale_unless_told(tmp_path, capsys, monkeypatch):
+@pytest.mark.filterwarnings("ignore:TargetReach-v0")  # diagnose: the toy task has no TimeLimit wrapper
+def test_evaluate_and_diagnose_use_one_torch_thread_at_quick_scale_unless_told(tmp_path, capsys, monkeypatch):
     import torch
     from toy_envs import TargetReach, toy_config
 
@@ -258,4 +259,6 @@ def test_evaluate_uses_one_torch_thread_at_quick_scale_unless_told(tmp_path, cap
     monkeypatch.setattr(torch, "set_num_threads", calls.append)  # the process keeps its threads
     assert main(["evaluate", str(path), "--episodes", "1"]) == 0
     assert main(["evaluate", str(path), "--episodes", "1", "--threads", "3"]) == 0
-    assert calls == [1, 3] and torch.get_num_threads() == before
+    assert main(["diagnose", str(path), "--episodes", "1", "--max-missing", "0.5"]) == 0
+    assert main(["diagnose", str(path), "--episodes", "1", "--max-missing", "0.5", "--threads", "2"]) == 0
+    assert calls == [1, 3, 1, 2] and torch.get_num_threads() == before
