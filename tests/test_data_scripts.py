@@ -69,3 +69,19 @@ def test_halfcheetah_rates_table_and_verdict():
     ]
     for text in expected:
         assert text in out, f"{text!r} not in:\n{out}"
+
+
+def test_halfcheetah_posture():
+    """data/halfcheetah_posture/: the shipped vanilla seed-2 agent runs on its back, the preset's seed 0 upright
+    (the share of steps upside down, robust to the products' arithmetic on another CPU)."""
+    folder = DATA / "halfcheetah_posture"
+    out = run(
+        "halfcheetah_posture/posture.py",
+        str(folder / "halfcheetah_vanilla_hopper_rates_seed2.pt"),
+        str(DATA / "checkpoints" / "halfcheetah_rainbow_cpu_seed0.pt"),
+        "--episodes",
+        "1",
+    )
+    shares = [float(line.split("upside down ")[1].split()[0]) for line in out.splitlines() if "1 episodes:" in line]
+    assert len(shares) == 2, out
+    assert shares[0] > 0.9 and shares[1] < 0.05, out
