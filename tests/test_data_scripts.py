@@ -72,8 +72,8 @@ def test_halfcheetah_rates_table_and_verdict():
 
 
 def test_halfcheetah_posture():
-    """data/halfcheetah_posture/: the shipped vanilla seed-2 agent runs on its back, the preset's seed 0 upright
-    (the share of steps upside down, robust to the products' arithmetic on another CPU)."""
+    """data/halfcheetah_posture/: the shipped vanilla seed-2 agent runs on its back, the preset's seed 0
+    upright (the share of steps upside down, robust to the products' arithmetic on another CPU)."""
     folder = DATA / "halfcheetah_posture"
     out = run(
         "halfcheetah_posture/posture.py",
@@ -82,6 +82,7 @@ def test_halfcheetah_posture():
         "--episodes",
         "1",
     )
-    shares = [float(line.split("upside down ")[1].split()[0]) for line in out.splitlines() if "1 episodes:" in line]
+    summaries = [line for line in out.splitlines() if "1 episodes:" in line]
+    shares = [float(line.split("upside down ")[1].split()[0]) for line in summaries]
     assert len(shares) == 2, out
     assert shares[0] > 0.9 and shares[1] < 0.05, out

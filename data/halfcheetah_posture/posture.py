@@ -35,7 +35,8 @@ for path in args.checkpoints:
         shares.append(share)
         print(
             f"{path}: episode {i}: return {total:.1f}, {env.unwrapped.data.qpos[0] - start:.1f} m forward, "
-            f"pitch from step 200 {pitch[200:].mean():+.2f} rad, upside down {share:.2f} of {len(pitch)} steps"
+            f"pitch from step 200 {pitch[200:].mean():+.2f} rad, "
+            f"upside down {share:.2f} of {len(pitch)} steps"
         )
     print(
         f"{path}: {args.episodes} episodes: return {np.mean(returns):.1f}, upside down {np.mean(shares):.2f} "
