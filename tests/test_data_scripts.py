@@ -86,3 +86,21 @@ def test_halfcheetah_posture():
     shares = [float(line.split("upside down ")[1].split()[0]) for line in summaries]
     assert len(shares) == 2, out
     assert shares[0] > 0.9 and shares[1] < 0.05, out
+
+
+def test_mujoco_targets():
+    """The pass counts and means of the README's summary table under "MuJoCo at cpu scale"."""
+    out = run("mujoco_targets.py")
+    expected = [
+        "Hopper-v5 rainbow, float32: 3 of 5 pass",
+        "Hopper-v5 rainbow, bf16: 2 of 3 pass",
+        "Hopper-v5 vanilla, float32: 0 of 8 pass",
+        "Hopper-v5 vanilla, bf16: 1 of 3 pass",
+        "Hopper-v5 SB3 SAC: 1 of 4 pass",
+        "HalfCheetah-v5 rainbow, the preset: mean 3012.1 [1294.4, 4729.8]",
+        "HalfCheetah-v5 rainbow, Hopper's rates: mean 2292.5 [571.4, 4013.6]",
+        "HalfCheetah-v5 vanilla, Hopper's rates: mean 2097.3 [-2389.3, 6584.0]",
+        "HalfCheetah-v5 SB3 SAC: mean 5003.2 [3969.1, 6037.3]",
+    ]
+    for text in expected:
+        assert text in out, f"{text!r} not in:\n{out}"
