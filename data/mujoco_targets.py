@@ -41,7 +41,7 @@ HALFCHEETAH = {
 
 
 def finished(patterns: list[str]) -> list[tuple[float, list[float]]]:
-    """(final mean return, evaluation mean returns) of every finished run the patterns match."""
+    """(final mean return, evaluation mean returns) of every finished run the patterns match, by seed."""
     out = []
     for pattern in patterns:
         for root in sorted(DATA.glob(pattern)):
@@ -49,8 +49,9 @@ def finished(patterns: list[str]) -> list[tuple[float, list[float]]]:
             if final.is_file():
                 with open(root / "evaluations.csv") as f:
                     returns = [float(row["mean_return"]) for row in csv.DictReader(f)]
-                out.append((json.loads(final.read_text())["final_mean_return"], returns))
-    return out
+                seed = json.loads((root / "run.json").read_text())["seed"]
+                out.append((seed, json.loads(final.read_text())["final_mean_return"], returns))
+    return [(final, returns) for _, final, returns in sorted(out, key=lambda run: run[0])]
 
 
 for name, patterns in HOPPER.items():

@@ -97,9 +97,10 @@ def test_mujoco_targets():
         "Hopper-v5 vanilla, float32: 0 of 8 pass",
         "Hopper-v5 vanilla, bf16: 1 of 3 pass",
         "Hopper-v5 SB3 SAC: 1 of 4 pass",
-        "HalfCheetah-v5 rainbow, the preset: mean 3012.1 [1294.4, 4729.8]",
-        "HalfCheetah-v5 rainbow, Hopper's rates: mean 2292.5 [571.4, 4013.6]",
-        "HalfCheetah-v5 vanilla, Hopper's rates: mean 2097.3 [-2389.3, 6584.0]",
+        "HalfCheetah-v5 rainbow, the preset: mean 3012.1 [1294.4, 4729.8] (3757.3, 2887.7, 2391.3): below",
+        "HalfCheetah-v5 rainbow, Hopper's rates: mean 2292.5 [571.4, 4013.6] (1756.4, 2046.4, 3074.8): below",
+        "HalfCheetah-v5 vanilla, Hopper's rates: mean 2097.3 [-2389.3, 6584.0] "
+        "(4165.9, 1293.1, 833.0): below",
         "HalfCheetah-v5 SB3 SAC: mean 5003.2 [3969.1, 6037.3]",
     ]
     for text in expected:

@@ -3,7 +3,7 @@
 For each RBF-DQN checkpoint, plays greedy episodes of HalfCheetah-v5 from start seeds 30_000 + i (no
 evaluation of training uses them) and prints, per episode and over them all, the return, the forward
 distance (metres), the torso's mean pitch from step 200 on (qpos[2], radians; 0 is upright, about pi is on
-its back) and the share of steps with |pitch| > pi / 2 (upside down). One torch thread.
+its back) and the share of steps with cos(pitch) < 0 (upside down). One torch thread.
 """
 
 import argparse
@@ -30,7 +30,9 @@ for path in args.checkpoints:
             total, done = total + reward, terminated or truncated
             pitch.append(env.unwrapped.data.qpos[2])
         pitch = np.asarray(pitch)
-        share = float(np.mean(np.abs(pitch) > np.pi / 2))
+        share = float(
+            np.mean(np.cos(pitch) < 0)
+        )  # the joint's angle is not wrapped: a somersault is upright again
         returns.append(total)
         shares.append(share)
         print(
