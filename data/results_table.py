@@ -37,7 +37,11 @@ OURS = {
         ("Rainbow RBF-DQN", "lunarlander_cpu_sweep/runs/LunarLanderContinuous-v3_rainbow_cpu_seed*"),
         ("SB3 SAC", "sac_lunarlander_cpu/runs/LunarLanderContinuous-v3_sac_seed*"),
     ],
-    "BipedalWalker-v3": [("Rainbow RBF-DQN", "bipedalwalker_cpu_rainbow/runs/*_seed*")],
+    "BipedalWalker-v3": [
+        # the rates grid's promoted trial: Hopper's rates, which the grid's rule put into the preset
+        ("Rainbow RBF-DQN", "bipedalwalker_cpu_rates/runs/*_rainbow_cpu_lr=0.0003_lr_location=3e-05_seed0"),
+        ("SB3 SAC", "sac_bipedalwalker_cpu/runs/BipedalWalker-v3_sac_seed*"),
+    ],
     "Hopper-v5": [
         ("RBF-DQN vanilla", "hopper_cpu_search/runs/Hopper-v5_vanilla_cpu_lr=0.0003_lr_location=3e-05_seed0"),
         ("RBF-DQN vanilla", "hopper_cpu_confirm_vanilla/runs/*_seed*"),
@@ -90,8 +94,14 @@ OURS = {
         ),
         ("SB3 SAC", "sac_halfcheetah_cpu/runs/HalfCheetah-v5_sac_seed*"),
     ],
-    "Ant-v5": [("Rainbow RBF-DQN", "ant_cpu_rainbow/runs/*_seed*")],
-    "Humanoid-v5": [("Rainbow RBF-DQN", "humanoid_cpu_rainbow/runs/*_seed*")],
+    "Ant-v5": [
+        ("Rainbow RBF-DQN", "ant_humanoid_cpu_rates/runs/Ant-v5_rainbow_cpu*_seed0"),
+        ("SB3 SAC", "sac_ant_cpu/runs/Ant-v5_sac_seed*"),
+    ],
+    "Humanoid-v5": [
+        ("Rainbow RBF-DQN", "ant_humanoid_cpu_rates/runs/Humanoid-v5_rainbow_cpu*_seed0"),
+        ("SB3 SAC", "sac_humanoid_cpu/runs/Humanoid-v5_sac_seed*"),
+    ],
 }
 # the authors' recorded runs: their file prefix, and the episode that matches our budget where steps and
 # episodes correspond (HalfCheetah's episodes always last 1000 steps)

@@ -105,3 +105,17 @@ def test_mujoco_targets():
     ]
     for text in expected:
         assert text in out, f"{text!r} not in:\n{out}"
+
+
+def test_rates_rule():
+    """The rung scores of data/bipedalwalker_cpu_rates/README.md and the verdict of the grid's rule."""
+    out = run("rates_rule.py", str(DATA / "bipedalwalker_cpu_rates"))
+    expected = [
+        "evaluations to 160k: -34, -54, -99, -42, -31, -110, -26, -39, -33, -103",
+        "rung score -61.9;",
+        "rung score 196.4; Q / MC median over 80k-160k 1.78;",
+        "final 286.9 +- 79.5 (100 episodes at 300000)",
+        "rule: b - a = 258.4 against 0.57 x max(|a|, |b|, 100) = 112.0: Hopper's rates",
+    ]
+    for text in expected:
+        assert text in out, f"{text!r} not in:\n{out}"
