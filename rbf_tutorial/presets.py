@@ -112,9 +112,9 @@ RATE_NOTES = {
     "leave vanilla hovering at -50.4 (data/lunarlander_cpu_rates/); seeds 0 to 2: rainbow 242.0, every seed "
     "above 200, vanilla 158.5 (data/lunarlander_cpu_sweep/)",
     "BipedalWalker-v3": "lr 3e-4, lr_location 3e-5 (Hopper's measured rates): seed 0, rainbow, mean "
-    "evaluation over 80k < step <= 160k 196.4 against -61.9 at the paper's lr 1e-5 / lr_location 5e-6 (a gap of 258.4, "
-    "beyond the grid rule's 112.0); on to 300k it ends at 286.9 (100-episode final), where the paper's rates "
-    "had not walked by 160k (data/bipedalwalker_cpu_rates/)",
+    "evaluation over 80k < step <= 160k 196.4 against -61.9 at the paper's lr 1e-5 / lr_location 5e-6 (a "
+    "gap of 258.4, beyond the grid rule's 112.0); on to 300k it ends at 286.9 (100-episode final), where the "
+    "paper's rates had not walked by 160k (data/bipedalwalker_cpu_rates/)",
     "Hopper-v5": "lr 3e-4 (SAC's rate), lr_location 3e-5: the leader of a successive-halving search over 15 "
     "candidates (data/hopper_cpu_search/); 200k steps, 100-episode finals: rainbow 2833, 2817, 1106 on "
     "seeds 0 to 2 (data/hopper_cpu_confirm_rainbow/), vanilla 2919, 1691, 975 "
