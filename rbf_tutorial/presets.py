@@ -90,7 +90,8 @@ CPU_STEPS = {
 }
 # cpu scale's learning rates where measurements replaced the paper's (DESIGN.md 8.32, 8.33, 8.38): the
 # paper's rates are tuned for its 1M to 2M steps and its larger networks; within a cpu budget of 200k steps
-# they leave Hopper standing still, within 100k LunarLander hovering, and within 160k BipedalWalker falling.
+# they leave Hopper standing still, within 100k LunarLander hovering, and within 160k BipedalWalker not
+# walking.
 CPU_RATES: dict[str, dict] = {
     "LunarLanderContinuous-v3": dict(lr=3e-4, lr_location=3e-5),
     "BipedalWalker-v3": dict(lr=3e-4, lr_location=3e-5),

@@ -29,9 +29,11 @@ def test_shipped_agent_plays_like_its_recorded_final_evaluation(name):
     final = json.loads((DATA / MANIFEST[name]["run"] / "final_evaluation.json").read_text())
     assert agent.config.task == final["task"] and agent.num_timesteps == final["steps"]
     returns = agent.evaluate(EPISODES, seed=UNSEEN)
-    # the two means differ by their evaluation noise: episodes' spread over sqrt(episodes), each side
-    recorded = final["final_std_return"] ** 2 / final["final_episodes"]
-    noise = math.sqrt(recorded + returns.var(ddof=1) / EPISODES)
+    # the two means differ by their evaluation noise: if the file is the agent that was evaluated, both sets
+    # of episodes come from one distribution, whose spread the two estimate together (pooled)
+    n1, n2 = final["final_episodes"], EPISODES
+    pooled = ((n1 - 1) * final["final_std_return"] ** 2 + (n2 - 1) * returns.var(ddof=1)) / (n1 + n2 - 2)
+    noise = math.sqrt(pooled * (1 / n1 + 1 / n2))
     assert abs(returns.mean() - final["final_mean_return"]) <= 4 * noise, (
         f"{name}: {returns.mean():.1f} on unseen seeds against {final['final_mean_return']:.1f} recorded "
         f"(noise {noise:.1f})"
