@@ -119,3 +119,16 @@ def test_rates_rule():
     ]
     for text in expected:
         assert text in out, f"{text!r} not in:\n{out}"
+
+
+def test_locomotion_parts_add_up_to_the_return():
+    """data/locomotion.py on the shipped Hopper agent: it hops forward, and the reward's parts it sums from
+    `info` add up to the return it reports."""
+    out = run("locomotion.py", str(DATA / "checkpoints" / "hopper_rainbow_cpu_seed0.pt"), "--episodes", "1")
+    episode = out.splitlines()[0]
+    total = float(episode.split("return ")[1].split(" ")[0])
+    distance = float(episode.split("x distance ")[1].split(" m")[0])
+    parts = episode.split("(")[1].rstrip(")").split(", ")
+    assert {p.split()[0] for p in parts} == {"forward", "ctrl", "survive"}, episode
+    assert abs(sum(float(p.split()[1]) for p in parts) - total) < 0.2, episode  # one decimal each
+    assert distance > 5, episode
