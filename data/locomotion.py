@@ -3,12 +3,14 @@
     python data/locomotion.py CHECKPOINT.pt ... [--episodes 10]
 
 For Ant-v5 and Humanoid-v5 the return mixes a reward for staying up (the healthy reward per step: 1 for Ant,
-5 for Humanoid) with the forward velocity and the control and contact costs, so a return alone does not say
-whether the agent walks. For each RBF-DQN checkpoint this plays greedy episodes from start seeds 30_000 + i
-(no evaluation of training uses them) and prints, per episode and on average, the return, the length, the
-distance travelled along x (the environment's `x_position` at the end less at the start, metres) and the
-sums of the reward's parts as the environment reports them in `info` (for Ant and Humanoid reward_survive,
-reward_forward, reward_ctrl and reward_contact, which add up to the reward). One torch thread.
+5 for Humanoid) with the forward velocity (weight 1 for Ant, 1.25 for Humanoid, whose velocity is its centre
+of mass's; summed over an episode, weight x distance / dt, dt 0.05 s for Ant and 0.015 s for Humanoid) and the
+control and contact costs, so a return alone does not say whether the agent walks. For each RBF-DQN
+checkpoint this plays greedy episodes from start seeds 30_000 + i (no evaluation of training uses them)
+and prints, per episode and on average, the return, the length, the distance travelled along x (the
+environment's `x_position`, the torso's, at the end less at the start, metres) and the sums of the reward's
+parts as the environment reports them in `info` (for Ant and Humanoid reward_survive, reward_forward,
+reward_ctrl and reward_contact, which add up to the reward). One torch thread.
 """
 
 import argparse
@@ -29,6 +31,8 @@ def play(agent: RBFDQN, seed: int) -> dict:
     (the keys that start with reward_; Hopper-v5, for one, has no contact cost)."""
     env = agent.make_env_copy()
     obs, info = env.reset(seed=seed)
+    if "x_position" not in info:
+        raise SystemExit(f"{agent.env_id} reports no x_position: locomotion.py reads MuJoCo locomotion tasks")
     start, total, length, parts = info["x_position"], 0.0, 0, {}
     done = False
     while not done:

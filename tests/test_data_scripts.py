@@ -129,6 +129,9 @@ def test_locomotion_parts_add_up_to_the_return():
     total = float(episode.split("return ")[1].split(" ")[0])
     distance = float(episode.split("x distance ")[1].split(" m")[0])
     parts = episode.split("(")[1].rstrip(")").split(", ")
-    assert {p.split()[0] for p in parts} == {"forward", "ctrl", "survive"}, episode
-    assert abs(sum(float(p.split()[1]) for p in parts) - total) < 0.2, episode  # one decimal each
-    assert distance > 5, episode
+    values = {p.split()[0]: float(p.split()[1]) for p in parts}
+    assert set(values) == {"forward", "ctrl", "survive"}, episode
+    assert abs(sum(values.values()) - total) < 0.2, episode  # one decimal each
+    # Hopper's forward reward is its x velocity, the distance over dt = 0.008 s summed over the episode: the
+    # distance measured from the start position and the reward measure one thing (0.01 m rounding: 0.63)
+    assert distance > 5 and abs(values["forward"] - distance / 0.008) < 1.5, episode

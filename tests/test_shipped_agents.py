@@ -32,7 +32,8 @@ def test_shipped_agent_plays_like_its_recorded_final_evaluation(name):
     # the two means differ by their evaluation noise: if the file is the agent that was evaluated, both sets
     # of episodes come from one distribution, whose spread the two estimate together (pooled)
     n1, n2 = final["final_episodes"], EPISODES
-    pooled = ((n1 - 1) * final["final_std_return"] ** 2 + (n2 - 1) * returns.var(ddof=1)) / (n1 + n2 - 2)
+    # the recorded spread divides by n1 (np.std), the fresh one by n2 - 1: both give sums of squares
+    pooled = (n1 * final["final_std_return"] ** 2 + (n2 - 1) * returns.var(ddof=1)) / (n1 + n2 - 2)
     noise = math.sqrt(pooled * (1 / n1 + 1 / n2))
     assert abs(returns.mean() - final["final_mean_return"]) <= 4 * noise, (
         f"{name}: {returns.mean():.1f} on unseen seeds against {final['final_mean_return']:.1f} recorded "
