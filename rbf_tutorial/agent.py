@@ -323,9 +323,13 @@ class Agent:
         return returns
 
     # ------------------------------------------------------------------ state and checkpoints
-    def state_dict(self) -> dict:
-        """Everything but the replay buffer: config, environment, networks, optimiser, counters, RNGs."""
-        return {
+    def state_dict(self, policy_only: bool = False) -> dict:
+        """Everything but the replay buffer: config, environment, networks, optimiser, counters, RNGs.
+
+        policy_only: without the target network and the optimiser's moments (about a quarter of the
+        size), for shipping an agent to play; it loads and plays as the full state does, but training
+        on from it starts a fresh optimiser with the target network copied from the online one."""
+        state = {
             "format": CHECKPOINT_FORMAT,
             "config": self.config.to_dict(),
             "env_id": self.env_id,
@@ -344,6 +348,10 @@ class Agent:
             },
             "rng": {"numpy": _plain_ints(self.rng.bit_generator.state), "torch": torch.get_rng_state()},
         }
+        if policy_only:
+            del state["target"], state["optimizer"]
+            state["policy_only"] = True
+        return state
 
     def load_state_dict(self, state: dict) -> None:
         """Restore a state_dict() (not the replay buffer: see load_buffer)."""
@@ -359,8 +367,11 @@ class Agent:
             )
         try:
             self.online.load_state_dict(state["online"])
-            self.target.load_state_dict(state["target"])
-            self.optimizer.load_state_dict(state["optimizer"])
+            if state.get("policy_only"):  # save(policy_only=True): the target starts as the online net
+                self.target.load_state_dict(state["online"])
+            else:
+                self.target.load_state_dict(state["target"])
+                self.optimizer.load_state_dict(state["optimizer"])
         except (RuntimeError, ValueError, KeyError) as error:
             raise CheckpointError(f"checkpoint does not match this network: {error}") from None
         counters = state["counters"]
@@ -369,11 +380,23 @@ class Agent:
         self.rng.bit_generator.state = state["rng"]["numpy"]
         torch.set_rng_state(state["rng"]["torch"])
 
-    def save(self, path: str | os.PathLike, include_buffer: bool = False, extra: Any = None) -> Path:
+    def save(
+        self,
+        path: str | os.PathLike,
+        include_buffer: bool = False,
+        extra: Any = None,
+        policy_only: bool = False,
+    ) -> Path:
         """Write a checkpoint atomically; with include_buffer, the replay buffer beside it
         (path.buffer.npz, stamped with the step). extra: plain data stored with it (the trainer
-        keeps its clock there)."""
-        state = self.state_dict()
+        keeps its clock there). policy_only: the small file to ship (see state_dict); not with
+        include_buffer, since a run resumes only from a full checkpoint."""
+        if policy_only and include_buffer:
+            raise ValueError(
+                "policy_only=True writes a checkpoint to play, not to resume: save the replay buffer "
+                "with a full checkpoint (policy_only=False)"
+            )
+        state = self.state_dict(policy_only=policy_only)
         if extra is not None:
             state["extra"] = extra
         buffer = (self.buffer.state_dict(), self.num_timesteps) if include_buffer else None

@@ -143,6 +143,17 @@ def _parser() -> argparse.ArgumentParser:
     render.add_argument("--device", default="auto")
     render.add_argument("--threads", type=_positive_int, default=None, help=THREADS_HELP)
 
+    export = sub.add_parser(
+        "export",
+        parents=[common],
+        help="write a checkpoint's policy alone: the small file to ship",
+        description="Copy a checkpoint without its target network and optimiser state (about a quarter "
+        "of the size): it loads with RBFDQN.load and plays exactly as the original, but does not resume "
+        "a run (see RBFDQN.state_dict(policy_only=True)).",
+    )
+    export.add_argument("checkpoint", help="a .pt file written by training")
+    export.add_argument("out", help="the .pt file to write")
+
     sweep = sub.add_parser(
         "sweep",
         parents=[common],
@@ -352,6 +363,19 @@ def cmd_render(args) -> int:
     return 0
 
 
+def cmd_export(args) -> int:
+    source, out = Path(args.checkpoint), Path(args.out)
+    if out.resolve() == source.resolve():
+        raise ConfigError(f"export would overwrite {source}: give another output path")
+    agent = RBFDQN.load(source, device="cpu")
+    agent.save(out, policy_only=True)
+    print(
+        f"wrote {out}: the policy of {agent.env_id} at step {agent.num_timesteps} "
+        f"({out.stat().st_size / 1e6:.1f} MB, from {source.stat().st_size / 1e6:.1f} MB)"
+    )
+    return 0
+
+
 def cmd_summarize(args) -> int:
     rows = summarize(args.folder, args.threshold)
     keys = list(rows[0])
@@ -435,6 +459,7 @@ COMMANDS = {
     "evaluate": cmd_evaluate,
     "diagnose": cmd_diagnose,
     "render": cmd_render,
+    "export": cmd_export,
     "summarize": cmd_summarize,
     "sweep": cmd_sweep,
     "report": cmd_report,

@@ -124,6 +124,12 @@ def train(
 def _restore(agent: Agent, run: RunDirectory, resume_buffer: bool) -> Clock:
     """Load the run's last checkpoint (and replay buffer) into agent; the logs up to its step."""
     state = read_checkpoint(run.last)
+    if state.get("policy_only"):
+        raise CheckpointError(
+            f"{run.last} is a policy-only checkpoint (save(policy_only=True): no optimiser or target "
+            "network), which plays but does not resume a run; put the run's own last.pt back, or load it "
+            "with RBFDQN.load and train on from it in a new run directory"
+        )
     _check_same_config(agent, state, run)
     agent.load_state_dict(state)
     if resume_buffer:

@@ -198,6 +198,43 @@ def test_a_buffer_of_other_shapes_is_refused(tmp_path):
     assert str(path) in str(info.value) and RESUME_HINT in str(info.value)
 
 
+@pytest.mark.parametrize("variant", ["vanilla", "rainbow", "noisy"])
+def test_a_policy_only_checkpoint_plays_exactly_as_the_full_one(tmp_path, variant):
+    agent = toy_agent(variant, steps=120)
+    for _ in range(5):  # the online net moves off the target, the optimiser has moments
+        agent.update()
+    assert agent.num_updates == 5
+    full, small = agent.save(tmp_path / "full.pt"), agent.save(tmp_path / "small.pt", policy_only=True)
+    state = read_checkpoint(small)
+    assert state["policy_only"] is True and "target" not in state and "optimizer" not in state
+    assert small.stat().st_size < 0.5 * full.stat().st_size
+    a, b = RBFDQN.load(full, env=TargetReach()), RBFDQN.load(small, env=TargetReach())
+    counters = ("num_timesteps", "num_updates", "num_episodes")
+    assert [getattr(b, c) for c in counters] == [getattr(a, c) for c in counters]
+    obs = np.random.default_rng(3).uniform(-1, 1, (50, agent.obs_dim)).astype(np.float32)
+    np.testing.assert_array_equal(b.predict(obs)[0], a.predict(obs)[0])
+    for name, value in a.online.state_dict().items():
+        torch.testing.assert_close(b.online.state_dict()[name], value, rtol=0, atol=0, msg=name)
+        torch.testing.assert_close(b.target.state_dict()[name], value, rtol=0, atol=0, msg=name)
+    np.testing.assert_array_equal(b.evaluate(3, seed=5), a.evaluate(3, seed=5))
+
+
+def test_a_policy_only_checkpoint_has_no_buffer_and_does_not_resume(tmp_path, toy_run):
+    with pytest.raises(ValueError, match="policy_only=True writes a checkpoint to play"):
+        toy_agent().save(tmp_path / "x.pt", include_buffer=True, policy_only=True)
+    assert not (tmp_path / "x.pt").exists()
+    root = tmp_path / "run"
+    shutil.copytree(toy_run, root)
+    last = root / "checkpoints" / "last.pt"
+    RBFDQN.load(last, env=TargetReach()).save(last, policy_only=True)
+    before = {name: (root / name).read_bytes() for name in ("evaluations.csv", "checkpoints/last.pt")}
+    agent = RBFDQN(toy_config(total_steps=120), TargetReach(), seed=2)
+    with pytest.raises(CheckpointError, match=f"{last} is a policy-only checkpoint"):
+        agent.learn(160, run_dir=root, progress_bar=False, resume=True, final_episodes=1)
+    for name, data in before.items():
+        assert (root / name).read_bytes() == data, name
+
+
 # ---------------------------------------------------------------------- resuming a run
 @pytest.fixture(scope="module")
 def toy_run(tmp_path_factory):
@@ -287,3 +324,16 @@ def test_cli_resume_with_a_truncated_buffer_in_a_subprocess(pendulum_runs, tmp_p
     assert len(lines) == 1 and lines[0].startswith("error: "), proc.stderr
     assert str(buffer) in lines[0] and "truncated or corrupt" in lines[0] and RESUME_HINT in lines[0]
     assert "Traceback" not in proc.stderr
+
+
+def test_cli_export_writes_the_policy_and_refuses_to_overwrite_its_source(pendulum_runs, tmp_path, capsys):
+    source = pendulum_runs / RUN_NAME / "checkpoints" / "last.pt"
+    out = tmp_path / "shipped" / "pendulum.pt"
+    assert main(["export", str(source), str(out)]) == 0
+    assert f"wrote {out}: the policy of Pendulum-v1 at step 400" in capsys.readouterr().out
+    assert read_checkpoint(out)["policy_only"] is True
+    a, b = RBFDQN.load(source), RBFDQN.load(out)
+    np.testing.assert_array_equal(b.evaluate(2, seed=9), a.evaluate(2, seed=9))
+    data = source.read_bytes()
+    assert main(["export", str(source), str(source)]) == 2  # the exit code of every input error
+    assert "export would overwrite" in capsys.readouterr().err and source.read_bytes() == data
