@@ -88,14 +88,15 @@ CPU_STEPS = {
     "Ant-v5": 300_000,
     "Humanoid-v5": 300_000,
 }
-# cpu scale's learning rates where measurements replaced the paper's (DESIGN.md 8.32, 8.33, 8.38): the
-# paper's rates are tuned for its 1M to 2M steps and its larger networks; within a cpu budget of 200k steps
-# they leave Hopper standing still, within 100k LunarLander hovering, and within 160k BipedalWalker not
-# walking.
+# cpu scale's learning rates where measurements replaced the paper's (DESIGN.md 8.32, 8.33, 8.38, 8.39):
+# the paper's rates are tuned for its 1M to 2M steps and its larger networks; within a cpu budget of 200k
+# steps they leave Hopper standing still, within 100k LunarLander hovering and Ant paying for its actions
+# without moving, and within 160k BipedalWalker not walking.
 CPU_RATES: dict[str, dict] = {
     "LunarLanderContinuous-v3": dict(lr=3e-4, lr_location=3e-5),
     "BipedalWalker-v3": dict(lr=3e-4, lr_location=3e-5),
     "Hopper-v5": dict(lr=3e-4, lr_location=3e-5),
+    "Ant-v5": dict(lr=3e-4, lr_location=3e-5),
 }
 CPU_SIZES = dict(value_hidden=(256, 256), location_hidden=(256,), n_quantiles=16, batch_size=128)
 CPU_CENTROIDS = {100: 50, 500: 100}
@@ -116,6 +117,10 @@ RATE_NOTES = {
     "evaluation over 80k < step <= 160k 196.4 against -61.9 at the paper's lr 1e-5 / lr_location 5e-6 (a "
     "gap of 258.4, beyond the grid rule's 112.0); on to 300k it ends at 286.9 (100-episode final), where the "
     "paper's rates had not walked by 160k (data/bipedalwalker_cpu_rates/)",
+    "Ant-v5": "lr 3e-4, lr_location 3e-5 (Hopper's measured rates): seed 0, rainbow, mean evaluation over "
+    "50k < step <= 100k 809.4 against -810.3 at the paper's lr 1e-5 / lr_location 5e-6 (a gap of 1619.6, "
+    "beyond the grid rule's 461.8; the paper's rates stay up but pay 2174 per episode in control costs); on "
+    "to 200k it ends at 457.3 (100-episode final), moving forward but falling (data/ant_humanoid_cpu_rates/)",
     "Hopper-v5": "lr 3e-4 (SAC's rate), lr_location 3e-5: the leader of a successive-halving search over 15 "
     "candidates (data/hopper_cpu_search/); 200k steps, 100-episode finals: rainbow 2833, 2817, 1106 on "
     "seeds 0 to 2 (data/hopper_cpu_confirm_rainbow/), vanilla 2919, 1691, 975 "

@@ -82,7 +82,10 @@ def test_cpu_rates_on_hopper_are_the_searched_ones():
     # PER's alpha stays the paper's: 0.6 traded seeds (data/hopper_cpu_confirm_rainbow_alpha06/)
     assert hopper.per_alpha == preset("Hopper-v5", "rainbow", "paper").per_alpha == 0.1
     assert preset("Hopper-v5", "rainbow", "paper").lr == preset("Hopper-v5", "rainbow", "quick").lr == 5e-5
-    assert preset("Ant-v5", "rainbow", "cpu").lr == PAPER_TASKS["Ant-v5"]["lr"]
+    assert preset("Humanoid-v5", "rainbow", "cpu").lr == PAPER_TASKS["Humanoid-v5"]["lr"]
+    # data/ant_humanoid_cpu_rates/: Ant's rates grid, rainbow, seed 0
+    ant = preset("Ant-v5", "rainbow", "cpu")
+    assert (ant.lr, ant.lr_location) == (3e-4, 3e-5)
 
 
 def test_cpu_centroid_cuts_by_task():
