@@ -25,6 +25,7 @@ from rbf_tutorial.sweep import rung_score  # noqa: E402
 SPREAD = 0.57  # one standard deviation of the difference of two one-seed rung scores, relative to their size
 FLOOR = 100.0  # scores near zero do not decide on a small gap
 HOPPER_RATES = {"lr": 3e-4, "lr_location": 3e-5}
+RATE_NAMES = {"paper": "the paper's", "hopper": "Hopper's"}
 
 
 def threshold(a: float, b: float) -> float:
@@ -75,8 +76,12 @@ def main(folder: Path) -> None:
         by_task.setdefault(config["task"], {})["hopper" if hopper else "paper"] = describe(run, rung)
     for task, runs in by_task.items():
         print(f"{task} (rung at {rung})")
+        missing = [key for key in ("paper", "hopper") if key not in runs]
         for key in ("paper", "hopper"):
-            print(runs[key][0])
+            print(runs[key][0] if key in runs else f"  no run at {RATE_NAMES[key]} rates in this folder")
+        if missing:
+            print("  rule: not decided from this folder (a run is missing)")
+            continue
         a, b = runs["paper"][1], runs["hopper"][1]
         verdict = "Hopper's rates" if b - a > threshold(a, b) else "the paper's rates"
         rule = f"0.57 x max(|a|, |b|, 100) = {threshold(a, b):.1f}"

@@ -369,6 +369,7 @@ class Agent:
             self.online.load_state_dict(state["online"])
             if state.get("policy_only"):  # save(policy_only=True): the target starts as the online net
                 self.target.load_state_dict(state["online"])
+                self.optimizer.state.clear()  # and the optimiser afresh, as in a new agent
             else:
                 self.target.load_state_dict(state["target"])
                 self.optimizer.load_state_dict(state["optimizer"])

@@ -1,5 +1,5 @@
-"""Command line: `python -m rbf_tutorial train | evaluate | render | diagnose | summarize | sweep | report`
-(see --help on each).
+"""Command line: `python -m rbf_tutorial train | evaluate | render | export | diagnose | summarize | sweep |
+report` (see --help on each).
 
 Errors the package raises on purpose (bad input, an unusable checkpoint or run directory, diverged
 training) print as one `error: ...` line with exit status 2; anything else is a bug and prints its
@@ -364,9 +364,15 @@ def cmd_render(args) -> int:
 
 
 def cmd_export(args) -> int:
+    from .checkpoint import buffer_path
+
     source, out = Path(args.checkpoint), Path(args.out)
     if out.resolve() == source.resolve():
         raise ConfigError(f"export would overwrite {source}: give another output path")
+    if buffer_path(out).exists():  # it would sit beside a file that has no target network to match it
+        raise ConfigError(
+            f"a replay buffer lies beside {out} ({buffer_path(out)}): export to a path without one"
+        )
     agent = RBFDQN.load(source, device="cpu")
     agent.save(out, policy_only=True)
     print(

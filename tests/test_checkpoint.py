@@ -217,6 +217,11 @@ def test_a_policy_only_checkpoint_plays_exactly_as_the_full_one(tmp_path, varian
         torch.testing.assert_close(b.online.state_dict()[name], value, rtol=0, atol=0, msg=name)
         torch.testing.assert_close(b.target.state_dict()[name], value, rtol=0, atol=0, msg=name)
     np.testing.assert_array_equal(b.evaluate(3, seed=5), a.evaluate(3, seed=5))
+    assert a.optimizer.state and not b.optimizer.state  # no moments came with the policy
+    a.load_state_dict(state)  # into an agent that has trained: its moments go too, the target is the policy
+    assert not a.optimizer.state
+    for name, value in b.online.state_dict().items():
+        torch.testing.assert_close(a.target.state_dict()[name], value, rtol=0, atol=0, msg=name)
 
 
 def test_a_policy_only_checkpoint_has_no_buffer_and_does_not_resume(tmp_path, toy_run):
@@ -334,6 +339,11 @@ def test_cli_export_writes_the_policy_and_refuses_to_overwrite_its_source(pendul
     assert read_checkpoint(out)["policy_only"] is True
     a, b = RBFDQN.load(source), RBFDQN.load(out)
     np.testing.assert_array_equal(b.evaluate(2, seed=9), a.evaluate(2, seed=9))
+    (tmp_path / "beside" / "p.buffer.npz").parent.mkdir()
+    (tmp_path / "beside" / "p.buffer.npz").write_bytes(b"a buffer")
+    assert main(["export", str(source), str(tmp_path / "beside" / "p.pt")]) == 2
+    assert "a replay buffer lies beside" in capsys.readouterr().err
+    assert not (tmp_path / "beside" / "p.pt").exists()
     data = source.read_bytes()
     assert main(["export", str(source), str(source)]) == 2  # the exit code of every input error
     assert "export would overwrite" in capsys.readouterr().err and source.read_bytes() == data
