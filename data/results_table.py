@@ -95,11 +95,17 @@ OURS = {
         ("SB3 SAC", "sac_halfcheetah_cpu/runs/HalfCheetah-v5_sac_seed*"),
     ],
     "Ant-v5": [
-        ("Rainbow RBF-DQN", "ant_humanoid_cpu_rates/runs/Ant-v5_rainbow_cpu*_seed0"),
+        (
+            "Rainbow RBF-DQN, epsilon-greedy (the preset's rates, Hopper's)",
+            "ant_humanoid_cpu_rates/runs/Ant-v5_rainbow_cpu_lr=0.0003_lr_location=3e-05_seed0",
+        ),
         ("SB3 SAC", "sac_ant_cpu/runs/Ant-v5_sac_seed*"),
     ],
     "Humanoid-v5": [
-        ("Rainbow RBF-DQN", "ant_humanoid_cpu_rates/runs/Humanoid-v5_rainbow_cpu*_seed0"),
+        (
+            "Rainbow RBF-DQN, epsilon-greedy, Hopper's rates (the preset keeps the paper's)",
+            "ant_humanoid_cpu_rates/runs/Humanoid-v5_rainbow_cpu_lr=0.0003_lr_location=3e-05_seed0",
+        ),
         ("SB3 SAC", "sac_humanoid_cpu/runs/Humanoid-v5_sac_seed*"),
     ],
 }

@@ -121,6 +121,27 @@ def test_rates_rule():
         assert text in out, f"{text!r} not in:\n{out}"
 
 
+def test_rates_rule_on_ant_and_humanoid():
+    """The rung scores and verdicts of data/ant_humanoid_cpu_rates/README.md: Ant takes Hopper's rates,
+    Humanoid keeps the paper's."""
+    out = run("rates_rule.py", str(DATA / "ant_humanoid_cpu_rates"))
+    ant, humanoid = out.split("Humanoid-v5 (rung at 100000)")
+    for text in (
+        "evaluations to 100k: -288, -329, -396, -266, -21, -563, -469, -949, -1163, -908",
+        "rung score -810.3;",
+        "rung score 809.4; Q / MC median over 50k-100k 1.22; last 388.4 at 200000; best 1016.0 at 140000",
+        "final 457.3 +- 361.5 (100 episodes at 200000)",
+        "rule: b - a = 1619.6 against 0.57 x max(|a|, |b|, 100) = 461.8: Hopper's rates",
+    ):
+        assert text in ant, f"{text!r} not in:\n{ant}"
+    for text in (
+        "rung score 257.0;",
+        "rung score 326.8;",
+        "rule: b - a = 69.8 against 0.57 x max(|a|, |b|, 100) = 186.3: the paper's rates",
+    ):
+        assert text in humanoid, f"{text!r} not in:\n{humanoid}"
+
+
 def test_locomotion_parts_add_up_to_the_return():
     """data/locomotion.py on the shipped Hopper agent: it hops forward, and the reward's parts it sums from
     `info` add up to the return it reports."""
