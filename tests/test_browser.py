@@ -64,7 +64,7 @@ EXPECTED = {
     "09_n_step.ipynb": {"widgets": 0, "figures": 6, "videos": 0},
     "10_rainbow.ipynb": {"widgets": 0, "figures": 3, "videos": 0},
     "11_mujoco.ipynb": {"widgets": 0, "figures": 12, "videos": 0},
-    "12_gallery.ipynb": {"widgets": 0, "figures": 8, "videos": 7},
+    "12_gallery.ipynb": {"widgets": 0, "figures": 10, "videos": 9},
 }
 
 # JupyterLab user settings: every cell attached to the page (no windowing, so all outputs are in the DOM
