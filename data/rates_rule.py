@@ -76,10 +76,9 @@ def main(folder: Path) -> None:
         by_task.setdefault(config["task"], {})["hopper" if hopper else "paper"] = describe(run, rung)
     for task, runs in by_task.items():
         print(f"{task} (rung at {rung})")
-        missing = [key for key in ("paper", "hopper") if key not in runs]
         for key in ("paper", "hopper"):
             print(runs[key][0] if key in runs else f"  no run at {RATE_NAMES[key]} rates in this folder")
-        if missing:
+        if len(runs) < 2:
             print("  rule: not decided from this folder (a run is missing)")
             continue
         a, b = runs["paper"][1], runs["hopper"][1]
