@@ -96,7 +96,11 @@ OURS = {
     ],
     "Ant-v5": [
         (
-            "Rainbow RBF-DQN, epsilon-greedy (the preset's rates, Hopper's)",
+            "Rainbow RBF-DQN, Gaussian noise sigma 0.25 (the preset: its rates, Hopper's, and exploration)",
+            "ant_cpu_exploration/runs/Ant-v5_rainbow_cpu_exploration=gaussian_*_seed0",
+        ),
+        (
+            "Rainbow RBF-DQN, epsilon-greedy, the preset's rates (Hopper's)",
             "ant_humanoid_cpu_rates/runs/Ant-v5_rainbow_cpu_lr=0.0003_lr_location=3e-05_seed0",
         ),
         ("SB3 SAC", "sac_ant_cpu/runs/Ant-v5_sac_seed*"),

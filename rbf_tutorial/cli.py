@@ -9,12 +9,13 @@ traceback. --debug prints the traceback of every error.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import traceback
 from pathlib import Path
 
-from .config import SCALES
+from .config import SCALES, Config
 from .diagnostics import Diagnostics
 from .envs import TASKS
 from .errors import ConfigError, RBFTutorialError
@@ -79,16 +80,24 @@ def _parser() -> argparse.ArgumentParser:
     train.add_argument(
         "task",
         nargs="?",
-        default="Pendulum-v1",
+        default=None,
         help=f"a preset task ({', '.join(TASKS)}); default Pendulum-v1",
     )
     train.add_argument(
         "--variant",
-        default="rainbow",
+        default=None,
         help=f"one of {', '.join(VARIANTS)}, or components joined by '_' (default rainbow)",
     )
-    train.add_argument("--scale", default="cpu", choices=SCALES, help="preset scale (default cpu)")
-    train.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    train.add_argument("--scale", default=None, choices=SCALES, help="preset scale (default cpu)")
+    train.add_argument(
+        "--config",
+        default=None,
+        metavar="CONFIG_JSON",
+        help="train exactly the Config in this file (a run directory's config.json) instead of a preset: "
+        "remakes a recorded run after the presets have changed; its seed defaults to the run.json beside "
+        "it, and the run directory takes the file's folder name",
+    )
+    train.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
     train.add_argument(
         "--steps", type=_positive_int, default=None, help="environment steps (default: the preset's)"
     )
@@ -264,25 +273,64 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _recorded_config(args) -> tuple[Config, str, int]:
+    """`train --config`: the Config in a file, the run directory's name and the seed."""
+    flags = (("TASK", args.task), ("--variant", args.variant), ("--scale", args.scale))
+    given = [flag for flag, value in flags if value is not None]
+    if args.set:
+        given.append("--set")
+    if given:
+        raise ConfigError(
+            f"train --config takes the whole Config from {args.config}; leave out {', '.join(given)} "
+            "(accepted beside it: --seed, --steps, --out and the run options)"
+        )
+    path = Path(args.config)
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError) as error:
+        raise ConfigError(f"--config {path}: not a readable JSON file ({error})") from error
+    if not isinstance(data, dict):
+        kind = type(data).__name__
+        raise ConfigError(f"--config {path}: expected a JSON object of Config fields, got {kind}")
+    config = Config.from_dict(data)
+    config.validate()
+    seed = args.seed
+    if seed is None:
+        recorded = path.with_name("run.json")
+        seed = json.loads(recorded.read_text()).get("seed", 0) if recorded.is_file() else 0
+    if args.steps is not None:  # the run's length is its budget, as in a sweep
+        config = dataclasses.replace(config, total_steps=args.steps)
+    name = path.parent.name if path.name == "config.json" and path.parent.name else path.stem
+    return config, name, seed
+
+
 def cmd_train(args) -> int:
     from .sweep import Sweep, parse_overrides
 
-    overrides = parse_overrides(args.set)
-    for key, values in overrides.items():
-        if len(values) != 1:
-            raise ConfigError(f"--set {key}: train takes one value per field, got {values} (a grid: sweep)")
-    # a one-trial grid: the same checks, config and run-directory name as a sweep's trial
-    grid = Sweep([args.task], [args.variant], [args.seed], args.scale, args.steps, overrides)
-    trial = grid.trials()[0]
-    config = trial.config()
+    if args.config is not None:
+        config, name, seed = _recorded_config(args)
+    else:
+        overrides = parse_overrides(args.set)
+        for key, values in overrides.items():
+            if len(values) != 1:
+                raise ConfigError(
+                    f"--set {key}: train takes one value per field, got {values} (a grid: sweep)"
+                )
+        # a one-trial grid: the same checks, config and run-directory name as a sweep's trial
+        seed = 0 if args.seed is None else args.seed
+        task, variant = args.task or "Pendulum-v1", args.variant or "rainbow"
+        grid = Sweep([task], [variant], [seed], args.scale or "cpu", args.steps, overrides)
+        trial = grid.trials()[0]
+        config, name = trial.config(), trial.name
     steps = config.total_steps
-    threads = _set_threads(args.threads, args.scale)
-    run = RunDirectory(Path(args.out) / trial.name)
+    # threads by the preset's scale (a --set of a size makes the config's scale "custom")
+    threads = _set_threads(args.threads, config.scale if args.config is not None else args.scale or "cpu")
+    run = RunDirectory(Path(args.out) / name)
     print(
-        f"training {args.variant} on {args.task} at {args.scale} scale, seed {args.seed}, "
+        f"training {config.variant} on {config.task} at {config.scale} scale, seed {seed}, "
         f"{steps} steps, {threads or 'all'} torch thread(s) -> {run.root}"
     )
-    agent = RBFDQN(config, seed=args.seed, device=args.device)
+    agent = RBFDQN(config, seed=seed, device=args.device)
     agent.learn(
         steps,
         callback=Diagnostics(run.root / "diagnostics.csv") if args.diagnostics else None,

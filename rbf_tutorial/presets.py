@@ -6,7 +6,7 @@ from .config import SCALES, Config
 from .errors import ConfigError
 from .variants import VARIANTS, variant_switches
 
-__all__ = ["CPU_RATES", "CPU_STEPS", "PAPER_TASKS", "SCALES", "VARIANTS", "preset"]
+__all__ = ["CPU_EXPLORATION", "CPU_RATES", "CPU_STEPS", "PAPER_TASKS", "SCALES", "VARIANTS", "preset"]
 
 # The paper's appendix A.5 (DESIGN.md §5): steps, N, beta, lr, lr_location, reward clip, steps per episode.
 PAPER_TASKS: dict[str, dict] = {
@@ -98,6 +98,17 @@ CPU_RATES: dict[str, dict] = {
     "Hopper-v5": dict(lr=3e-4, lr_location=3e-5),
     "Ant-v5": dict(lr=3e-4, lr_location=3e-5),
 }
+# cpu scale's exploration where a measurement replaced epsilon-greedy (DESIGN.md 8.40); quick scale takes it
+# too, since it changes the code path, not a size. The paper's scale keeps the paper's epsilon-greedy.
+CPU_EXPLORATION: dict[str, dict] = {
+    "Ant-v5": dict(exploration="gaussian", gaussian_sigma=0.25),
+}
+EXPLORATION_NOTES = {
+    "Ant-v5": "Gaussian action noise, sigma 0.25 (the authors' Ant value): seed 0, rainbow, Hopper's rates, "
+    "200k steps, 100-episode final 1471.4 against 457.3 with epsilon-greedy (a gap of 1014.1, beyond the "
+    "rule's 838.7), and it walks (10 greedy episodes of its final: +56.94 m on average), where the epsilon "
+    "run moves but falls (data/ant_cpu_exploration/)",
+}
 CPU_SIZES = dict(value_hidden=(256, 256), location_hidden=(256,), n_quantiles=16, batch_size=128)
 CPU_CENTROIDS = {100: 50, 500: 100}
 CPU_NOTES = {
@@ -175,6 +186,10 @@ def preset(task: str = "Pendulum-v1", variant: str = "rainbow", scale: str = "cp
         extra.update(CPU_NOTES)
         if task in RATE_NOTES:
             extra["rates"] = RATE_NOTES[task]
+    if scale != "paper":
+        values.update(CPU_EXPLORATION.get(task, {}))
+        if task in EXPLORATION_NOTES:
+            extra["exploration"] = EXPLORATION_NOTES[task]
     if scale != "quick":
         # a short run checkpoints at least five times, so that a killed one loses at most a fifth;
         # long runs every 50 episodes (the replay buffer is written with each checkpoint)

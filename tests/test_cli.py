@@ -1,6 +1,7 @@
 """End to end at quick scale for each of the seven tasks: train, evaluate, checkpoint, render."""
 
 import json
+import re
 import subprocess
 import sys
 
@@ -89,6 +90,68 @@ def test_train_set_overrides_config_fields_and_names_the_run(tmp_path):
     assert run.name == "Pendulum-v1_vanilla_quick_lr=0.001_matmul_precision=float32_seed0"
     config = json.loads((run / "config.json").read_text())
     assert config["lr"] == 0.001 and config["matmul_precision"] == "float32" and config["total_steps"] == 100
+
+
+def test_train_config_remakes_a_recorded_run(tmp_path):
+    """`train --config RUN/config.json` trains exactly the recorded Config (not today's preset), under the
+    recorded run's name and seed, and plays as the recorded run did."""
+    first = tmp_path / "first"
+    argv = ["train", "Pendulum-v1", "--variant", "rainbow", "--scale", "quick", "--seed", "3"]
+    argv += ["--out", str(first)]
+    options = ["--final-episodes", "2", "--quiet", "--no-video"]
+    assert main([*argv, "--set", "lr=0.002", *options]) == 0
+    (recorded,) = first.iterdir()
+    again = tmp_path / "again"
+    assert main(["train", "--config", str(recorded / "config.json"), "--out", str(again), *options]) == 0
+    (remade,) = again.iterdir()
+    assert remade.name == recorded.name == "Pendulum-v1_rainbow_quick_lr=0.002_seed3"
+    for name in ("config.json", "run.json"):
+        assert json.loads((remade / name).read_text()) == json.loads((recorded / name).read_text()), name
+    for name in ("evaluations.csv", "episodes.csv"):
+        rows = [line.split(",") for line in (recorded / name).read_text().splitlines()]
+        remade_rows = [line.split(",") for line in (remade / name).read_text().splitlines()]
+        returns = [row[3 if name == "evaluations.csv" else 2] for row in rows]
+        assert returns == [row[3 if name == "evaluations.csv" else 2] for row in remade_rows], name
+
+
+def test_train_config_of_a_shipped_run_keeps_its_exploration():
+    # data/ant_humanoid_cpu_rates/: epsilon-greedy, made before Ant's preset took Gaussian noise
+    import argparse
+
+    run = cli.Path(__file__).parent.parent / "data" / "ant_humanoid_cpu_rates" / "runs"
+    path = run / "Ant-v5_rainbow_cpu_lr=0.0003_lr_location=3e-05_seed0" / "config.json"
+    unset = dict(task=None, variant=None, scale=None, set=[], seed=None, steps=None)
+    args = argparse.Namespace(config=str(path), **unset)
+    config, name, seed = cli._recorded_config(args)
+    assert (config.exploration, config.lr, config.total_steps, seed) == ("epsilon", 3e-4, 200_000, 0)
+    assert preset("Ant-v5", "rainbow", "cpu").exploration == "gaussian"  # today's preset differs
+    assert name == path.parent.name
+
+
+@pytest.mark.parametrize(
+    "extra,match",
+    [
+        (["--variant", "vanilla"], r"takes the whole Config from .*; leave out --variant"),
+        (["Hopper-v5", "--set", "lr=1e-3"], "leave out TASK, --set"),
+    ],
+)
+def test_train_config_refuses_preset_flags(tmp_path, extra, match, capsys):
+    path = tmp_path / "config.json"
+    path.write_text(json.dumps(preset("Pendulum-v1", "vanilla", "quick").to_dict()))
+    assert main(["train", "--config", str(path), *extra, "--out", str(tmp_path / "runs")]) == 2
+    assert re.search(match, capsys.readouterr().err)
+    assert not (tmp_path / "runs").exists()
+
+
+def test_train_config_names_a_bad_file(tmp_path, capsys):
+    assert main(["train", "--config", str(tmp_path / "missing.json")]) == 2
+    assert "not a readable JSON file" in capsys.readouterr().err
+    (tmp_path / "list.json").write_text("[1, 2]")
+    assert main(["train", "--config", str(tmp_path / "list.json")]) == 2
+    assert "expected a JSON object of Config fields, got list" in capsys.readouterr().err
+    (tmp_path / "typo.json").write_text(json.dumps({"learning_rate": 1e-3}))
+    assert main(["train", "--config", str(tmp_path / "typo.json")]) == 2
+    assert "unknown Config fields ['learning_rate']" in capsys.readouterr().err
 
 
 def test_help_on_each_command(capsys):

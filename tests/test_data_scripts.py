@@ -142,6 +142,34 @@ def test_rates_rule_on_ant_and_humanoid():
         assert text in humanoid, f"{text!r} not in:\n{humanoid}"
 
 
+def test_ant_exploration_rule():
+    """data/sweeps/ant_cpu_exploration.toml's rule on the shipped finals: the Gaussian run beats the epsilon
+    one by more than the rule's margin, so Ant's cpu preset takes Gaussian noise; and the shipped Ant agent
+    (that run's policy) walks: two greedy episodes travel well beyond the rule's 10 m (its 10-episode check,
+    +56.94 m on average, is in data/ant_cpu_exploration/README.md)."""
+    import json
+
+    from rbf_tutorial import preset
+
+    def final(folder: str, run: str) -> float:
+        final_evaluation = DATA / folder / "runs" / run / "final_evaluation.json"
+        return json.loads(final_evaluation.read_text())["final_mean_return"]
+
+    e = final("ant_humanoid_cpu_rates", "Ant-v5_rainbow_cpu_lr=0.0003_lr_location=3e-05_seed0")
+    g = final(
+        "ant_cpu_exploration",
+        "Ant-v5_rainbow_cpu_exploration=gaussian_gaussian_sigma=0.25_lr=0.0003_lr_location=3e-05_seed0",
+    )
+    assert (round(e, 1), round(g, 1)) == (457.3, 1471.4)
+    margin = 0.57 * max(abs(e), abs(g), 100)
+    assert g > 1000 and g - e > margin and round(margin, 1) == 838.7
+    ant = preset("Ant-v5", "rainbow", "cpu")
+    assert (ant.exploration, ant.gaussian_sigma) == ("gaussian", 0.25)
+    out = run("locomotion.py", str(DATA / "checkpoints" / "ant_rainbow_cpu_seed0.pt"), "--episodes", "2")
+    distance = float(out.splitlines()[-1].split("x distance ")[1].split(" m")[0])
+    assert distance > 20, out
+
+
 def test_locomotion_parts_add_up_to_the_return():
     """data/locomotion.py on the shipped Hopper agent: it hops forward, and the reward's parts it sums from
     `info` add up to the return it reports."""

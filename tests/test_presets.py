@@ -9,7 +9,14 @@ import pytest
 from rbf_tutorial import Config, ConfigError, preset
 from rbf_tutorial.config import SCALES
 from rbf_tutorial.envs import TASKS
-from rbf_tutorial.presets import CPU_RATES, CPU_STEPS, PAPER_TASKS, RATE_NOTES
+from rbf_tutorial.presets import (
+    CPU_EXPLORATION,
+    CPU_RATES,
+    CPU_STEPS,
+    EXPLORATION_NOTES,
+    PAPER_TASKS,
+    RATE_NOTES,
+)
 from rbf_tutorial.variants import SWITCHES, VARIANTS, variant_switches
 
 DEFAULTS = Config()
@@ -86,6 +93,26 @@ def test_cpu_rates_on_hopper_are_the_searched_ones():
     # data/ant_humanoid_cpu_rates/: Ant's rates grid, rainbow, seed 0
     ant = preset("Ant-v5", "rainbow", "cpu")
     assert (ant.lr, ant.lr_location) == (3e-4, 3e-5)
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_exploration_is_epsilon_greedy_but_where_a_measurement_replaced_it(task):
+    """The paper's scale explores as the paper does; cpu scale, and quick scale with it (a code path, not a
+    size), take CPU_EXPLORATION's measured replacement, which says where it was measured."""
+    assert preset(task, "rainbow", "paper").exploration == "epsilon"
+    measured = CPU_EXPLORATION.get(task, {})
+    assert set(measured) <= {"exploration", "gaussian_sigma"}
+    assert (task in EXPLORATION_NOTES) == bool(measured)
+    for scale in ("cpu", "quick"):
+        config = preset(task, "rainbow", scale)
+        assert config.exploration == measured.get("exploration", "epsilon"), scale
+        assert config.gaussian_sigma == measured.get("gaussian_sigma", DEFAULTS.gaussian_sigma), scale
+        if measured:
+            assert "data/" in config.extra["exploration"], scale
+        else:
+            assert "exploration" not in config.extra, scale
+    # data/ant_cpu_exploration/: Gaussian noise, sigma 0.25, against epsilon-greedy at the same rates
+    assert CPU_EXPLORATION == {"Ant-v5": dict(exploration="gaussian", gaussian_sigma=0.25)}
 
 
 def test_cpu_centroid_cuts_by_task():
