@@ -294,14 +294,20 @@ def _recorded_config(args) -> tuple[Config, str, int]:
         raise ConfigError(f"--config {path}: expected a JSON object of Config fields, got {kind}")
     config = Config.from_dict(data)
     config.validate()
-    seed = args.seed
-    if seed is None:
-        recorded = path.with_name("run.json")
-        seed = json.loads(recorded.read_text()).get("seed", 0) if recorded.is_file() else 0
+    recorded_seed = 0
+    run_json = path.with_name("run.json")
+    if run_json.is_file():
+        try:
+            recorded_seed = int(json.loads(run_json.read_text()).get("seed", 0))
+        except (ValueError, TypeError, AttributeError) as error:
+            raise ConfigError(f"{run_json}: not a run.json with an integer seed ({error})") from error
+    seed = recorded_seed if args.seed is None else args.seed
     if args.steps is not None:  # the run's length is its budget, as in a sweep
         config = dataclasses.replace(config, total_steps=args.steps)
     name = path.parent.name if path.name == "config.json" and path.parent.name else path.stem
-    return config, name, seed
+    if name.endswith(f"_seed{recorded_seed}"):  # another seed: the name says it
+        name = name[: -len(f"_seed{recorded_seed}")]
+    return config, f"{name}_seed{seed}", seed
 
 
 def cmd_train(args) -> int:
@@ -323,8 +329,10 @@ def cmd_train(args) -> int:
         trial = grid.trials()[0]
         config, name = trial.config(), trial.name
     steps = config.total_steps
-    # threads by the preset's scale (a --set of a size makes the config's scale "custom")
-    threads = _set_threads(args.threads, config.scale if args.config is not None else args.scale or "cpu")
+    # threads by the preset's scale: a --set of a size makes the config's scale "custom", and a recorded
+    # custom config was one of a cpu-scale grid's trials (one thread each)
+    scale = (args.scale or "cpu") if args.config is None else config.scale
+    threads = _set_threads(args.threads, "cpu" if scale == "custom" else scale)
     run = RunDirectory(Path(args.out) / name)
     print(
         f"training {config.variant} on {config.task} at {config.scale} scale, seed {seed}, "

@@ -98,8 +98,9 @@ CPU_RATES: dict[str, dict] = {
     "Hopper-v5": dict(lr=3e-4, lr_location=3e-5),
     "Ant-v5": dict(lr=3e-4, lr_location=3e-5),
 }
-# cpu scale's exploration where a measurement replaced epsilon-greedy (DESIGN.md 8.40); quick scale takes it
-# too, since it changes the code path, not a size. The paper's scale keeps the paper's epsilon-greedy.
+# cpu scale's exploration where a measurement replaced epsilon-greedy (DESIGN.md 8.40; measured on rainbow,
+# applied to every variant, as CPU_RATES are); quick scale takes it too, since it changes the code path, not
+# a size. The paper's scale keeps the paper's epsilon-greedy.
 CPU_EXPLORATION: dict[str, dict] = {
     "Ant-v5": dict(exploration="gaussian", gaussian_sigma=0.25),
 }

@@ -107,6 +107,22 @@ def test_train_config_remakes_a_recorded_run(tmp_path):
     assert remade.name == recorded.name == "Pendulum-v1_rainbow_quick_lr=0.002_seed3"
     for name in ("config.json", "run.json"):
         assert json.loads((remade / name).read_text()) == json.loads((recorded / name).read_text()), name
+    other = tmp_path / "other"
+    argv = [
+        "train",
+        "--config",
+        str(recorded / "config.json"),
+        "--seed",
+        "4",
+        "--steps",
+        "50",
+        "--out",
+        str(other),
+    ]
+    assert main([*argv, *options]) == 0
+    (remade_seed4,) = other.iterdir()
+    assert remade_seed4.name == "Pendulum-v1_rainbow_quick_lr=0.002_seed4"
+    assert json.loads((remade_seed4 / "run.json").read_text())["seed"] == 4
     for name in ("evaluations.csv", "episodes.csv"):
         rows = [line.split(",") for line in (recorded / name).read_text().splitlines()]
         remade_rows = [line.split(",") for line in (remade / name).read_text().splitlines()]
@@ -149,6 +165,12 @@ def test_train_config_names_a_bad_file(tmp_path, capsys):
     (tmp_path / "list.json").write_text("[1, 2]")
     assert main(["train", "--config", str(tmp_path / "list.json")]) == 2
     assert "expected a JSON object of Config fields, got list" in capsys.readouterr().err
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.json").write_text(json.dumps(preset("Pendulum-v1", "vanilla", "quick").to_dict()))
+    (run / "run.json").write_text("{not json")
+    assert main(["train", "--config", str(run / "config.json")]) == 2
+    assert "not a run.json with an integer seed" in capsys.readouterr().err
     (tmp_path / "typo.json").write_text(json.dumps({"learning_rate": 1e-3}))
     assert main(["train", "--config", str(tmp_path / "typo.json")]) == 2
     assert "unknown Config fields ['learning_rate']" in capsys.readouterr().err

@@ -145,8 +145,8 @@ def test_rates_rule_on_ant_and_humanoid():
 def test_ant_exploration_rule():
     """data/sweeps/ant_cpu_exploration.toml's rule on the shipped finals: the Gaussian run beats the epsilon
     one by more than the rule's margin, so Ant's cpu preset takes Gaussian noise; and the shipped Ant agent
-    (that run's policy) walks: two greedy episodes travel well beyond the rule's 10 m (its 10-episode check,
-    +56.94 m on average, is in data/ant_cpu_exploration/README.md)."""
+    (that run's policy) walks: its 10 greedy episodes travel beyond the rule's 10 m on average (recorded:
+    +56.94 m, data/ant_cpu_exploration/locomotion_final.txt)."""
     import json
 
     from rbf_tutorial import preset
@@ -165,9 +165,11 @@ def test_ant_exploration_rule():
     assert g > 1000 and g - e > margin and round(margin, 1) == 838.7
     ant = preset("Ant-v5", "rainbow", "cpu")
     assert (ant.exploration, ant.gaussian_sigma) == ("gaussian", 0.25)
-    out = run("locomotion.py", str(DATA / "checkpoints" / "ant_rainbow_cpu_seed0.pt"), "--episodes", "2")
+    out = run("locomotion.py", str(DATA / "checkpoints" / "ant_rainbow_cpu_seed0.pt"), "--episodes", "10")
     distance = float(out.splitlines()[-1].split("x distance ")[1].split(" m")[0])
-    assert distance > 20, out
+    assert distance > 10, out  # the rule's bar, on the rule's 10 episodes
+    recorded = (DATA / "ant_cpu_exploration" / "locomotion_final.txt").read_text().splitlines()[-1]
+    assert "x distance +56.94 m" in recorded and "return 1615.0, length 873" in recorded
 
 
 def test_locomotion_parts_add_up_to_the_return():
