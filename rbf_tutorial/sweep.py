@@ -258,9 +258,19 @@ class Trial:
         if not self.overrides:
             return config
         changes = {k: _typed(k, v, getattr(config, k)) for k, v in self.overrides.items()}
+        # a preset's note on why it chose a value no longer describes an overridden one
+        extra = {k: v for k, v in config.extra.items() if not NOTED_FIELDS.get(k, set()) & set(changes)}
         return dataclasses.replace(
-            config, **changes, scale="custom" if _changes_size(changes) else config.scale
+            config, **changes, extra=extra, scale="custom" if _changes_size(changes) else config.scale
         )
+
+
+# the fields each of a preset's notes (Config.extra, rbf_tutorial/presets.py) gives the reason for
+NOTED_FIELDS = {
+    "rates": {"lr", "lr_location"},
+    "exploration": {"exploration", "gaussian_sigma"},
+    "sizes": {"n_centroids", "value_hidden", "location_hidden", "n_quantiles", "batch_size"},
+}
 
 
 def _short(value: Any) -> str:

@@ -329,6 +329,21 @@ def test_every_shipped_grid_loads(path):
 
 
 # ---------------------------------------------------------------------- points and successive halving
+def test_an_override_drops_the_preset_note_on_the_value_it_replaces():
+    """A trial at other rates or exploration than Ant's cpu preset does not carry the preset's reasons for
+    them in its config.json; notes on values it keeps stay."""
+
+    def trial_extra(**overrides):
+        sweep = Sweep(["Ant-v5"], ["rainbow"], [0], "cpu", None, {k: [v] for k, v in overrides.items()})
+        return sweep.trials()[0].config().extra
+
+    assert {"rates", "exploration", "sizes", "total_steps"} <= set(trial_extra())
+    assert set(trial_extra(lr=1e-5)) == set(trial_extra()) - {"rates"}
+    assert set(trial_extra(exploration="epsilon")) == set(trial_extra()) - {"exploration"}
+    assert set(trial_extra(batch_size=64, tau=0.01)) == set(trial_extra()) - {"sizes"}
+    assert trial_extra(tau=0.01) == trial_extra()
+
+
 def test_points_are_candidates_crossed_with_the_overrides():
     sweep = Sweep(
         **dict(GRID, variants=["vanilla"], seeds=[0]),
