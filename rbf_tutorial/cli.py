@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import re
 import sys
 import traceback
 from pathlib import Path
@@ -93,13 +94,19 @@ def _parser() -> argparse.ArgumentParser:
         "--config",
         default=None,
         metavar="CONFIG_JSON",
-        help="train exactly the Config in this file (a run directory's config.json) instead of a preset: "
-        "remakes a recorded run after the presets have changed; its seed defaults to the run.json beside "
-        "it, and the run directory takes the file's folder name",
+        help="train exactly the Config in this file (a run directory's config.json, its notes included) "
+        "instead of a preset: remakes a recorded run after the presets have changed. The seed defaults to "
+        "the run.json beside it (else the folder name's _seedN, else 0); the run directory takes the "
+        "folder's name with the seed's suffix; custom-scale configs train on one thread",
     )
-    train.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
     train.add_argument(
-        "--steps", type=_positive_int, default=None, help="environment steps (default: the preset's)"
+        "--seed", type=int, default=None, help="random seed (default 0; with --config the recorded one)"
+    )
+    train.add_argument(
+        "--steps",
+        type=_positive_int,
+        default=None,
+        help="environment steps (default: the preset's, or with --config the recorded config's)",
     )
     train.add_argument("--out", default="runs", help="parent directory of run directories (default runs/)")
     train.add_argument(
@@ -292,21 +299,27 @@ def _recorded_config(args) -> tuple[Config, str, int]:
     if not isinstance(data, dict):
         kind = type(data).__name__
         raise ConfigError(f"--config {path}: expected a JSON object of Config fields, got {kind}")
-    config = Config.from_dict(data)
-    config.validate()
-    recorded_seed = 0
+    try:
+        config = Config.from_dict(data)  # validates
+    except ConfigError as error:
+        raise ConfigError(f"--config {path}: {error}") from error
+    name = path.parent.name if path.name == "config.json" and path.parent.name else path.stem
+    # the recorded seed: the run.json beside the file, else the name's _seedN suffix, else 0
+    named = re.search(r"_seed(\d+)$", name)
+    recorded_seed = int(named.group(1)) if named else 0
     run_json = path.with_name("run.json")
     if run_json.is_file():
         try:
-            recorded_seed = int(json.loads(run_json.read_text()).get("seed", 0))
-        except (ValueError, TypeError, AttributeError) as error:
-            raise ConfigError(f"{run_json}: not a run.json with an integer seed ({error})") from error
+            recorded_seed = json.loads(run_json.read_text()).get("seed", recorded_seed)
+        except (ValueError, AttributeError) as error:
+            raise ConfigError(f"{run_json}: not a run.json object ({error})") from error
+        if not isinstance(recorded_seed, int) or isinstance(recorded_seed, bool):
+            raise ConfigError(f"{run_json}: its seed must be an integer, got {recorded_seed!r}")
     seed = recorded_seed if args.seed is None else args.seed
     if args.steps is not None:  # the run's length is its budget, as in a sweep
         config = dataclasses.replace(config, total_steps=args.steps)
-    name = path.parent.name if path.name == "config.json" and path.parent.name else path.stem
-    if name.endswith(f"_seed{recorded_seed}"):  # another seed: the name says it
-        name = name[: -len(f"_seed{recorded_seed}")]
+    if named:  # the run directory's name says its seed
+        name = name[: named.start()]
     return config, f"{name}_seed{seed}", seed
 
 

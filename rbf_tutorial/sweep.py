@@ -258,14 +258,16 @@ class Trial:
         if not self.overrides:
             return config
         changes = {k: _typed(k, v, getattr(config, k)) for k, v in self.overrides.items()}
-        # a preset's note on why it chose a value no longer describes an overridden one
-        extra = {k: v for k, v in config.extra.items() if not NOTED_FIELDS.get(k, set()) & set(changes)}
+        # a preset's note on why it chose a value no longer describes a value overridden by another
+        changed = {k for k, v in changes.items() if v != getattr(config, k)}
+        extra = {k: v for k, v in config.extra.items() if not NOTED_FIELDS.get(k, set()) & changed}
         return dataclasses.replace(
             config, **changes, extra=extra, scale="custom" if _changes_size(changes) else config.scale
         )
 
 
-# the fields each of a preset's notes (Config.extra, rbf_tutorial/presets.py) gives the reason for
+# the fields each of a preset's notes (Config.extra, rbf_tutorial/presets.py) gives the reason for; the
+# total_steps note is about the presets' budgets and stays beside a run's own length
 NOTED_FIELDS = {
     "rates": {"lr", "lr_location"},
     "exploration": {"exploration", "gaussian_sigma"},

@@ -1,5 +1,6 @@
 """End to end at quick scale for each of the seven tasks: train, evaluate, checkpoint, render."""
 
+import argparse
 import json
 import re
 import subprocess
@@ -92,6 +93,9 @@ def test_train_set_overrides_config_fields_and_names_the_run(tmp_path):
     assert config["lr"] == 0.001 and config["matmul_precision"] == "float32" and config["total_steps"] == 100
 
 
+UNSET = dict(task=None, variant=None, scale=None, set=[], seed=None, steps=None)  # train's flags, not given
+
+
 def test_train_config_remakes_a_recorded_run(tmp_path):
     """`train --config RUN/config.json` trains exactly the recorded Config (not today's preset), under the
     recorded run's name and seed, and plays as the recorded run did."""
@@ -123,6 +127,13 @@ def test_train_config_remakes_a_recorded_run(tmp_path):
     (remade_seed4,) = other.iterdir()
     assert remade_seed4.name == "Pendulum-v1_rainbow_quick_lr=0.002_seed4"
     assert json.loads((remade_seed4 / "run.json").read_text())["seed"] == 4
+    assert json.loads((remade_seed4 / "config.json").read_text())["total_steps"] == 50
+    # without a run.json beside it the seed comes from the folder's name
+    bare = tmp_path / "Pendulum-v1_vanilla_quick_seed7"
+    bare.mkdir()
+    (bare / "config.json").write_text(json.dumps(preset("Pendulum-v1", "vanilla", "quick").to_dict()))
+    args = argparse.Namespace(config=str(bare / "config.json"), **UNSET)
+    assert cli._recorded_config(args)[1:] == ("Pendulum-v1_vanilla_quick_seed7", 7)
     for name in ("evaluations.csv", "episodes.csv"):
         rows = [line.split(",") for line in (recorded / name).read_text().splitlines()]
         remade_rows = [line.split(",") for line in (remade / name).read_text().splitlines()]
@@ -132,12 +143,9 @@ def test_train_config_remakes_a_recorded_run(tmp_path):
 
 def test_train_config_of_a_shipped_run_keeps_its_exploration():
     # data/ant_humanoid_cpu_rates/: epsilon-greedy, made before Ant's preset took Gaussian noise
-    import argparse
-
     run = cli.Path(__file__).parent.parent / "data" / "ant_humanoid_cpu_rates" / "runs"
     path = run / "Ant-v5_rainbow_cpu_lr=0.0003_lr_location=3e-05_seed0" / "config.json"
-    unset = dict(task=None, variant=None, scale=None, set=[], seed=None, steps=None)
-    args = argparse.Namespace(config=str(path), **unset)
+    args = argparse.Namespace(config=str(path), **UNSET)
     config, name, seed = cli._recorded_config(args)
     assert (config.exploration, config.lr, config.total_steps, seed) == ("epsilon", 3e-4, 200_000, 0)
     assert preset("Ant-v5", "rainbow", "cpu").exploration == "gaussian"  # today's preset differs
@@ -149,6 +157,7 @@ def test_train_config_of_a_shipped_run_keeps_its_exploration():
     [
         (["--variant", "vanilla"], r"takes the whole Config from .*; leave out --variant"),
         (["Hopper-v5", "--set", "lr=1e-3"], "leave out TASK, --set"),
+        (["--scale", "cpu"], "leave out --scale"),
     ],
 )
 def test_train_config_refuses_preset_flags(tmp_path, extra, match, capsys):
@@ -170,10 +179,14 @@ def test_train_config_names_a_bad_file(tmp_path, capsys):
     (run / "config.json").write_text(json.dumps(preset("Pendulum-v1", "vanilla", "quick").to_dict()))
     (run / "run.json").write_text("{not json")
     assert main(["train", "--config", str(run / "config.json")]) == 2
-    assert "not a run.json with an integer seed" in capsys.readouterr().err
+    assert "not a run.json object" in capsys.readouterr().err
+    (run / "run.json").write_text(json.dumps({"seed": 3.7}))
+    assert main(["train", "--config", str(run / "config.json")]) == 2
+    assert "its seed must be an integer, got 3.7" in capsys.readouterr().err
     (tmp_path / "typo.json").write_text(json.dumps({"learning_rate": 1e-3}))
     assert main(["train", "--config", str(tmp_path / "typo.json")]) == 2
-    assert "unknown Config fields ['learning_rate']" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "typo.json: unknown Config fields ['learning_rate']" in err
 
 
 def test_help_on_each_command(capsys):

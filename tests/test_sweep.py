@@ -342,6 +342,12 @@ def test_an_override_drops_the_preset_note_on_the_value_it_replaces():
     assert set(trial_extra(exploration="epsilon")) == set(trial_extra()) - {"exploration"}
     assert set(trial_extra(batch_size=64, tau=0.01)) == set(trial_extra()) - {"sizes"}
     assert trial_extra(tau=0.01) == trial_extra()
+    assert trial_extra(lr=3e-4, exploration="gaussian") == trial_extra()  # the preset's own values
+    assert (
+        set(trial_extra(n_quantiles=8))
+        == set(trial_extra(value_hidden=[64]))
+        == set(trial_extra()) - {"sizes"}
+    )
 
 
 def test_points_are_candidates_crossed_with_the_overrides():
