@@ -110,6 +110,10 @@ OURS = {
             "Rainbow RBF-DQN, epsilon-greedy, Hopper's rates (the preset keeps the paper's)",
             "ant_humanoid_cpu_rates/runs/Humanoid-v5_rainbow_cpu_lr=0.0003_lr_location=3e-05_seed0",
         ),
+        (
+            "Rainbow RBF-DQN, Gaussian noise sigma 0.075, the paper's rates (the preset's)",
+            "humanoid_cpu_exploration/runs/Humanoid-v5_rainbow_cpu_exploration=gaussian_*_seed0",
+        ),
         ("SB3 SAC", "sac_humanoid_cpu/runs/Humanoid-v5_sac_seed*"),
     ],
 }
