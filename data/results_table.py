@@ -111,7 +111,7 @@ OURS = {
             "ant_humanoid_cpu_rates/runs/Humanoid-v5_rainbow_cpu_lr=0.0003_lr_location=3e-05_seed0",
         ),
         (
-            "Rainbow RBF-DQN, Gaussian noise sigma 0.075 (not the preset's), the paper's rates (the preset's)",
+            "Rainbow RBF-DQN, Gaussian noise sigma 0.075 (not the preset), the paper's rates (the preset's)",
             "humanoid_cpu_exploration/runs/Humanoid-v5_rainbow_cpu_exploration=gaussian_*_seed0",
         ),
         ("SB3 SAC", "sac_humanoid_cpu/runs/Humanoid-v5_sac_seed*"),
