@@ -112,6 +112,14 @@ EXPLORATION_NOTES = {
 }
 CPU_SIZES = dict(value_hidden=(256, 256), location_hidden=(256,), n_quantiles=16, batch_size=128)
 CPU_CENTROIDS = {100: 50, 500: 100}
+# the Config fields each of a cpu preset's notes (its `extra`: sizes, rates, exploration) gives the reason
+# for; an override that changes one of them drops the note (sweep.Trial.config). The total_steps note is
+# about the presets' budgets and stays beside a run's own length.
+NOTED_FIELDS = {
+    "sizes": {*CPU_SIZES, "n_centroids"},
+    "rates": {name for rates in CPU_RATES.values() for name in rates},
+    "exploration": {name for exploration in CPU_EXPLORATION.values() for name in exploration},
+}
 CPU_NOTES = {
     "sizes": "value 2x256, location 1x256, N halved (100->50) or /5 (500->100): 1/5 to 1/10 of the "
     "paper's FLOPs per scalar update at batch 256 (DESIGN.md §7); Q=16 and batch 128 chosen by a "

@@ -53,7 +53,7 @@ from typing import Any
 from .config import SCALES, Config
 from .diagnostics import Diagnostics
 from .errors import ClusterError, ConfigError, RBFTutorialError, RunDirectoryError
-from .presets import preset
+from .presets import NOTED_FIELDS, preset
 from .rbfdqn import RBFDQN
 from .run_dir import RunDirectory, read_json, read_text_csv, write_csv, write_json
 from .trainer import train
@@ -264,15 +264,6 @@ class Trial:
         return dataclasses.replace(
             config, **changes, extra=extra, scale="custom" if _changes_size(changes) else config.scale
         )
-
-
-# the fields each of a preset's notes (Config.extra, rbf_tutorial/presets.py) gives the reason for; the
-# total_steps note is about the presets' budgets and stays beside a run's own length
-NOTED_FIELDS = {
-    "rates": {"lr", "lr_location"},
-    "exploration": {"exploration", "gaussian_sigma"},
-    "sizes": {"n_centroids", "value_hidden", "location_hidden", "n_quantiles", "batch_size"},
-}
 
 
 def _short(value: Any) -> str:

@@ -142,6 +142,16 @@ def test_rates_rule_on_ant_and_humanoid():
         assert text in humanoid, f"{text!r} not in:\n{humanoid}"
 
 
+def rates_rule():
+    """data/rates_rule.py as a module, for the rule's yardstick its sibling rules borrow."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("rates_rule", DATA / "rates_rule.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def test_ant_exploration_rule():
     """data/sweeps/ant_cpu_exploration.toml's rule on the shipped finals: the Gaussian run beats the epsilon
     one by more than the rule's margin, so Ant's cpu preset takes Gaussian noise; and the shipped Ant agent
@@ -161,7 +171,7 @@ def test_ant_exploration_rule():
         "Ant-v5_rainbow_cpu_exploration=gaussian_gaussian_sigma=0.25_lr=0.0003_lr_location=3e-05_seed0",
     )
     assert (round(e, 1), round(g, 1)) == (457.3, 1471.4)
-    margin = 0.57 * max(abs(e), abs(g), 100)
+    margin = rates_rule().threshold(e, g)  # the rates grids' 0.57 x max(|e|, |g|, 100)
     assert g > 1000 and g - e > margin and round(margin, 1) == 838.7
     ant = preset("Ant-v5", "rainbow", "cpu")
     assert (ant.exploration, ant.gaussian_sigma) == ("gaussian", 0.25)
